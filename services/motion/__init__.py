@@ -1,0 +1,1 @@
+"""The motion generator (pure core) and the motion service shell."""
