@@ -227,7 +227,8 @@ def noisy_inputs_at(scenario: Scenario, t_s: float, rng: np.random.Generator) ->
     tremor = noise.tremor_n * math.sin(2.0 * math.pi * noise.tremor_hz * t_s)
     jitter = rng.normal(0.0, 1.0, size=5)
     force = tuple(
-        f + noise.force_n * float(j) + tremor for f, j in zip(clean.force_n, jitter[:3], strict=True)
+        f + noise.force_n * float(j) + tremor
+        for f, j in zip(clean.force_n, jitter[:3], strict=True)
     )
     step = max(0.0, clean.step_length_mm + noise.step_length_mm * float(jitter[3]))
     distance = clean.obstacle_distance_m
@@ -246,9 +247,7 @@ def noisy_inputs_at(scenario: Scenario, t_s: float, rng: np.random.Generator) ->
     )
 
 
-def sample(
-    scenario: Scenario, period_s: float, seed: int | None = 0
-) -> Iterator[OperatorInputs]:
+def sample(scenario: Scenario, period_s: float, seed: int | None = 0) -> Iterator[OperatorInputs]:
     """Inputs every ``period_s`` from t = 0 to the end; ``seed=None`` gives noise-free values."""
     rng = np.random.default_rng(seed) if seed is not None else None
     count = round(scenario.duration_s / period_s)

@@ -1,0 +1,114 @@
+"""The shared service runner: settings, logging, signals, the bus, liveliness, exit codes.
+
+Exit codes (DESIGN.md §3): 0 after SIGTERM/SIGINT, 1 on a crash, 2 on bad configuration
+(the message names the field), 3 when a device or the bus will not open.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
+from types import FrameType
+from typing import TypeVar
+
+from services.common.bus import Bus, BusError
+from services.common.settings import ConfigError, ServiceSettings, load_settings
+
+S = TypeVar("S", bound=ServiceSettings)
+Serve = Callable[[S, Bus, threading.Event], None]
+
+EXIT_OK, EXIT_CRASH, EXIT_CONFIG, EXIT_DEVICE = 0, 1, 2, 3
+
+log = logging.getLogger("lfr.runner")
+
+
+class DeviceUnavailable(Exception):
+    """A device the service needs could not be opened; the runner exits with code 3."""
+
+
+def _parse_args(name: str, argv: Sequence[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog=f"lfr run {name}", description=f"Run the {name} service")
+    parser.add_argument("--config", help="settings YAML (default: $LFR_CONFIG_DIR/<name>.yaml)")
+    return parser.parse_args(argv)
+
+
+def _install_signals(stop: threading.Event) -> dict[int, object]:
+    def handler(signum: int, _frame: FrameType | None) -> None:
+        log.info("signal %s: stopping", signal.Signals(signum).name)
+        stop.set()
+
+    previous: dict[int, object] = {}
+    for signum in (signal.SIGTERM, signal.SIGINT):
+        previous[signum] = signal.signal(signum, handler)
+    return previous
+
+
+def _restore_signals(previous: dict[int, object]) -> None:
+    for signum, old in previous.items():
+        signal.signal(signum, old)  # type: ignore[arg-type]
+
+
+def configure_logging(level: str) -> None:
+    logging.basicConfig(
+        level=level,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+        force=True,
+    )
+
+
+def run_service(
+    name: str,
+    settings_model: type[S],
+    serve: Serve[S],
+    argv: Sequence[str] | None = None,
+) -> int:
+    """Load settings, open the bus, declare ``alive/<name>``, call ``serve`` until stopped."""
+    args = _parse_args(name, argv)
+    try:
+        settings = load_settings(settings_model, name, args.config)
+    except ConfigError as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    configure_logging(settings.log_level)
+    log.info("%s settings: %s", name, settings.model_dump_json())
+    stop = threading.Event()
+    previous = _install_signals(stop)
+    try:
+        return _serve_on_bus(name, settings, serve, stop)
+    finally:
+        _restore_signals(previous)
+
+
+def _serve_on_bus(name: str, settings: S, serve: Serve[S], stop: threading.Event) -> int:
+    try:
+        bus = Bus.open(settings.zenoh, settings.robot_id, source=name)
+    except BusError as exc:
+        log.error("%s", exc)
+        return EXIT_DEVICE
+    try:
+        bus.declare_alive(name)
+        serve(settings, bus, stop)
+    except DeviceUnavailable as exc:
+        log.error("device unavailable: %s", exc)
+        return EXIT_DEVICE
+    except Exception:
+        log.exception("%s crashed", name)
+        return EXIT_CRASH
+    finally:
+        bus.close()
+    log.info("%s stopped cleanly", name)
+    return EXIT_OK
+
+
+def main_for(name: str, settings_model: type[S], serve: Serve[S]) -> Callable[..., None]:
+    """A ``main(argv=None)`` for a service module: ``main = main_for(NAME, Settings, serve)``."""
+
+    def main(argv: Sequence[str] | None = None) -> None:
+        sys.exit(run_service(name, settings_model, serve, argv))
+
+    return main

@@ -1,0 +1,115 @@
+"""``lfr watch [KEY]``: look at a running robot.
+
+Without KEY: a compact live line per intention estimate (behavior, raw behavior, the three
+indices raw and corrected, the age of the oldest input, stale flag). With KEY (relative to
+``lfr/<robot>/``, wildcards allowed, or a full key starting with ``lfr/``): every message
+on it, one JSON line each, prefixed by its key.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from schemas.messages import IntentionEstimate
+from schemas.topics import ESTIMATE, robot_prefix
+from services.common.bus import Bus, BusError, RawSample
+from services.common.clock import now_ns
+from services.common.settings import ZenohSettings
+
+HEADER = (
+    f"{'seq':>6} {'behavior':<27} {'raw_behavior':<27} "
+    "  M      A      R   |  M'     A'     R'   | input age"
+)
+
+
+def format_estimate(msg: IntentionEstimate, now: int) -> str:
+    """One fixed-width line for an estimate, ``now`` in Unix ns."""
+    age = "  -  " if msg.oldest_input_age_s is None else f"{msg.oldest_input_age_s:5.2f}"
+    lag_s = (now - msg.header.stamp_ns) / 1e9
+    flag = f" STALE({msg.stale_reason})" if msg.stale else ""
+    return (
+        f"{msg.header.seq:6d} {msg.behavior:<27} {msg.raw_behavior:<27} "
+        f"{msg.movement:+.2f}  {msg.arm:+.2f}  {msg.risk:+.2f} | "
+        f"{msg.movement_corrected:+.2f}  {msg.arm_corrected:+.2f}  {msg.risk_corrected:+.2f} | "
+        f"{age} (+{lag_s * 1000:.0f} ms){flag}"
+    )
+
+
+def format_raw(sample: RawSample) -> str:
+    try:
+        body = json.dumps(json.loads(sample.payload), separators=(",", ":"))
+    except ValueError:
+        body = repr(sample.payload[:200])
+    return f"{sample.key} {body}"
+
+
+def _key_expr(key: str, robot_id: str) -> str:
+    return key if key.startswith("lfr/") else f"{robot_prefix(robot_id)}/{key}"
+
+
+def _watch(args: argparse.Namespace, bus: Bus) -> int:
+    shown = 0
+    deadline = None if args.timeout is None else time.monotonic() + args.timeout
+    if args.key is None:
+        inbox = bus.subscribe(ESTIMATE)
+        print(HEADER, flush=True)
+    else:
+        raw = bus.subscribe_raw(_key_expr(args.key, args.robot))
+    while args.count is None or shown < args.count:
+        if deadline is not None and time.monotonic() > deadline:
+            break
+        bus.wait(0.2)
+        if args.key is None:
+            lines = [format_estimate(r.msg, now_ns()) for r in inbox.poll()]
+        else:
+            lines = [format_raw(s) for s in raw.poll()]
+        for line in lines[: None if args.count is None else args.count - shown]:
+            print(line, flush=True)
+            shown += 1
+    return 0 if shown or args.count is None else 1
+
+
+def run(args: argparse.Namespace) -> int:
+    settings = ZenohSettings(
+        mode=args.mode, connect=tuple(args.connect), listen=("tcp/127.0.0.1:0",)
+    )
+    try:
+        bus = Bus.open(settings, args.robot, source="watch")
+    except BusError as exc:
+        print(f"lfr watch: {exc}", file=sys.stderr)
+        return 3
+    try:
+        return _watch(args, bus)
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        bus.close()
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
+    """--robot, --connect, --mode: how a CLI tool joins a running robot's bus."""
+    parser.add_argument("--robot", default="r1", help="robot id (key prefix lfr/<robot>/)")
+    parser.add_argument(
+        "--connect",
+        action="append",
+        default=None,
+        help="zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447)",
+    )
+    parser.add_argument("--mode", choices=("peer", "client"), default="peer", help="session mode")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    parser = subparsers.add_parser("watch", help="print live messages (default: estimates)")
+    parser.add_argument("key", nargs="?", help="key under lfr/<robot>/, wildcards allowed")
+    add_bus_arguments(parser)
+    parser.add_argument("--count", type=int, help="exit after this many messages")
+    parser.add_argument("--timeout", type=float, help="exit after this many seconds")
+    parser.set_defaults(func=_run_with_defaults)
+
+
+def _run_with_defaults(args: argparse.Namespace) -> int:
+    args.connect = args.connect or ["tcp/127.0.0.1:7447"]
+    return run(args)

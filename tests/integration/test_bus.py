@@ -1,0 +1,69 @@
+"""The bus over real zenoh on loopback: typed round trip, invalid input counted and dropped."""
+
+from __future__ import annotations
+
+from schemas.messages import ForceSample, StepLength
+from schemas.topics import FORCE, STEP_LENGTH
+from tests.helpers import wait_for
+
+
+def _force(pub, fx: float) -> ForceSample:
+    return ForceSample(
+        header=pub.header(), fx_n=fx, fy_n=0, fz_n=0, mx_nm=0, my_nm=0, mz_nm=0, valid=True
+    )
+
+
+def test_typed_round_trip_keeps_order_and_sequence(make_bus, robot_id):
+    sub_bus, pub_bus = make_bus("sub"), make_bus("pub")
+    inbox = sub_bus.subscribe(FORCE)
+    pub = pub_bus.publisher(FORCE)
+    got: list = []
+
+    def send_until_heard():
+        pub.put(_force(pub, -1.0))
+        got.extend(inbox.poll())
+        return got
+
+    wait_for(send_until_heard)  # discovery takes a moment
+    for i in range(50):
+        pub.put(_force(pub, float(i)))
+    wait_for(lambda: got.extend(inbox.poll()) or (got and got[-1].msg.fx_n == 49.0))
+    tail = [r.msg for r in got if r.msg.fx_n >= 0]
+    assert [m.fx_n for m in tail] == [float(i) for i in range(50)]
+    seqs = [m.header.seq for m in tail]
+    assert seqs == list(range(seqs[0], seqs[0] + 50))
+    assert all(r.key == f"lfr/{robot_id}/leader/force" for r in got)
+    assert inbox.invalid == 0
+
+
+def test_invalid_payloads_are_counted_and_dropped_while_valid_ones_flow(make_bus, robot_id):
+    sub_bus, pub_bus = make_bus("sub"), make_bus("pub")
+    inbox = sub_bus.subscribe(STEP_LENGTH)
+    pub = pub_bus.publisher(STEP_LENGTH)
+    key = f"lfr/{robot_id}/leader/step_length"
+
+    def valid(mm: float) -> StepLength:
+        return StepLength(header=pub.header(), step_length_mm=mm, markers_found=2, valid=True)
+
+    wait_for(lambda: pub.put(valid(1.0)) or inbox.poll())
+    bad = [b"{not json", b'{"header": 3}', b'{"step_length_mm": "x"}', b"\xff" * 10, b""]
+    for payload in bad:
+        pub_bus.put_raw(key, payload, "application/json")
+        pub.put(valid(200.0))
+    heard: list = []
+    after = lambda: [r for r in heard if r.msg.step_length_mm == 200.0]  # noqa: E731
+    wait_for(lambda: heard.extend(inbox.poll()) or len(after()) >= len(bad))
+    assert len(after()) == len(bad)
+    wait_for(lambda: inbox.poll() == [] and inbox.invalid == len(bad))
+
+
+def test_publisher_rejects_wrong_model(make_bus):
+    bus = make_bus("pub")
+    pub = bus.publisher(FORCE)
+    wrong = StepLength(header=pub.header(), step_length_mm=1.0, markers_found=2, valid=True)
+    try:
+        pub.put(wrong)  # type: ignore[arg-type]
+    except TypeError as exc:
+        assert "ForceSample" in str(exc)
+    else:
+        raise AssertionError("a StepLength was published on leader/force")
