@@ -1,0 +1,44 @@
+# The two commands a newcomer types: `make sim` and `make test`.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+LFR := $(VENV)/bin/lfr
+STAMP := $(VENV)/.installed-$(shell cat requirements/runtime.lock requirements/dev.lock pyproject.toml | cksum | cut -d' ' -f1)
+
+.PHONY: venv sim test test-fast lint schemas bench soak image clean
+
+$(STAMP): requirements/runtime.lock requirements/dev.lock pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements/dev.lock
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps -e .
+	rm -f $(VENV)/.installed-*
+	touch $@
+
+venv: $(STAMP)
+
+## The simulated pipeline as native processes on loopback (Ctrl-C stops; DURATION=s to bound it).
+sim: venv
+	$(LFR) sim $(if $(DURATION),--duration $(DURATION))
+
+lint: venv
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy schemas services
+
+## Lint, unit, contract and loopback integration tests, then the compose tests (build the image).
+test: lint
+	$(PY) -m pytest tests -q -p no:cacheprovider
+
+test-fast: venv
+	$(PY) -m pytest tests -q -m "not compose" -p no:cacheprovider
+
+schemas: venv
+	$(PY) -m schemas.export
+
+image:
+	scripts/build-image.sh
+
+bench: venv
+	for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
