@@ -1,0 +1,1 @@
+"""Replay: republish a recording's payloads on their keys with the recorded timing."""
