@@ -1,0 +1,210 @@
+"""Gateway decisions as pure state machines: command forwarding and serial-link health.
+
+Time arrives as ``now_ns`` (the gateway's clock, same epoch as message deadlines); every
+function returns a new frozen state, so the shell only performs the I/O it is told to.
+
+Forwarding (reference/reliability.md §1.1, R2 and R4):
+
+* A MotionCommand is forwarded only while ``now_ns <= deadline_ns``; later ones are dropped
+  and counted (``dropped_late``). One stamped before the last forwarded one is out of order
+  and dropped too (``dropped_reordered``): a late duplicate must never undo a newer command.
+* When nothing has been forwarded for ``stale_after_s`` (default 0.1 s, five periods at
+  50 Hz), the stream is stale: send STOP, and repeat it every ``stop_repeat_s`` while it stays
+  stale, so one lost STOP does not matter. The follower's own 250 ms watchdog stays the
+  guarantee; STOP is the fast path.
+
+Link (waiting_for_ready → running → lost → reconnecting → waiting_for_ready ...):
+
+* After the port opens, READY must arrive within ``ready_timeout_s`` (3 s: a Mega's bootloader
+  waits ~1 s after the DTR reset, then the sketch initialises four ToF sensors).
+* While running, TELEMETRY must keep arriving: silence longer than ``telemetry_timeout_s``
+  means the link is lost, as does a port error or a READY with the wrong protocol version.
+* A lost link is closed, then reopened after an exponential back-off:
+  ``backoff_initial_s * 2**(failures - 1)``, capped at ``backoff_max_s``; a READY resets it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from enum import StrEnum
+
+from services.gateway.protocol import PROTOCOL_VERSION
+
+NS_PER_S = 1_000_000_000
+
+
+class LinkError(Exception):
+    """Base of this module's errors."""
+
+
+class ParamsError(LinkError):
+    """Inconsistent timing parameters."""
+
+
+@dataclass(frozen=True, slots=True)
+class LinkParams:
+    """Timing of forwarding and link supervision [s]."""
+
+    stale_after_s: float = 0.1
+    stop_repeat_s: float = 0.1
+    ready_timeout_s: float = 3.0
+    telemetry_timeout_s: float = 0.5
+    backoff_initial_s: float = 0.5
+    backoff_max_s: float = 8.0
+
+    def __post_init__(self) -> None:
+        values = (self.stale_after_s, self.stop_repeat_s, self.ready_timeout_s,
+                  self.telemetry_timeout_s, self.backoff_initial_s)  # fmt: skip
+        if min(values) <= 0 or self.backoff_max_s < self.backoff_initial_s:
+            raise ParamsError(f"timings must be > 0 and max >= initial back-off: {self}")
+
+
+def _ns(seconds: float) -> int:
+    return round(seconds * NS_PER_S)
+
+
+# --- forwarding -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Forwarder:
+    """What has been forwarded and when; counters for the link status message."""
+
+    last_forward_ns: int | None = None
+    last_stamp_ns: int | None = None
+    last_stop_ns: int | None = None
+    forwarded: int = 0
+    dropped_late: int = 0
+    dropped_reordered: int = 0
+    stops_sent: int = 0
+
+
+def on_command(
+    fw: Forwarder, stamp_ns: int, deadline_ns: int, now_ns: int
+) -> tuple[Forwarder, bool]:
+    """Decide one command: ``(new state, True to forward it now)``."""
+    if now_ns > deadline_ns:
+        return replace(fw, dropped_late=fw.dropped_late + 1), False
+    if fw.last_stamp_ns is not None and stamp_ns < fw.last_stamp_ns:
+        return replace(fw, dropped_reordered=fw.dropped_reordered + 1), False
+    new = replace(fw, last_forward_ns=now_ns, last_stamp_ns=stamp_ns, last_stop_ns=None,
+                  forwarded=fw.forwarded + 1)  # fmt: skip
+    return new, True
+
+
+def is_stale(fw: Forwarder, now_ns: int, params: LinkParams) -> bool:
+    """True when no command was forwarded within ``stale_after_s`` (or none ever)."""
+    return fw.last_forward_ns is None or now_ns - fw.last_forward_ns > _ns(params.stale_after_s)
+
+
+def on_tick(fw: Forwarder, now_ns: int, params: LinkParams) -> tuple[Forwarder, bool]:
+    """Periodic check: ``(new state, True to send STOP now)``."""
+    if not is_stale(fw, now_ns, params):
+        return fw, False
+    if fw.last_stop_ns is not None and now_ns - fw.last_stop_ns < _ns(params.stop_repeat_s):
+        return fw, False
+    return replace(fw, last_stop_ns=now_ns, stops_sent=fw.stops_sent + 1), True
+
+
+def next_tick_ns(fw: Forwarder, now_ns: int, params: LinkParams) -> int:
+    """The earliest time ``on_tick`` could next ask for a STOP (for the shell's wait)."""
+    if fw.last_forward_ns is not None and not is_stale(fw, now_ns, params):
+        return fw.last_forward_ns + _ns(params.stale_after_s) + 1
+    if fw.last_stop_ns is None:
+        return now_ns
+    return fw.last_stop_ns + _ns(params.stop_repeat_s)
+
+
+# --- link supervision -------------------------------------------------------------------
+
+
+class Phase(StrEnum):
+    """Where the serial link is."""
+
+    WAITING_FOR_READY = "waiting_for_ready"
+    RUNNING = "running"
+    LOST = "lost"
+    RECONNECTING = "reconnecting"
+
+
+@dataclass(frozen=True, slots=True)
+class Link:
+    """Serial link state. Starts reconnecting with a retry due at once."""
+
+    phase: Phase = Phase.RECONNECTING
+    since_ns: int = 0
+    retry_at_ns: int = 0
+    failures: int = 0  # consecutive failed attempts since the last READY
+    last_rx_ns: int = 0
+    reason: str = ""
+    reconnects: int = 0  # times the link was lost
+
+
+def backoff_s(failures: int, params: LinkParams) -> float:
+    """Delay before the next open after ``failures`` consecutive failures (>= 1)."""
+    exponent = max(failures - 1, 0)
+    return min(params.backoff_max_s, params.backoff_initial_s * 2.0 ** min(exponent, 30))
+
+
+def should_open(link: Link, now_ns: int) -> bool:
+    """True when the shell should try to open the port now."""
+    return link.phase is Phase.RECONNECTING and now_ns >= link.retry_at_ns
+
+
+def on_opened(link: Link, now_ns: int) -> Link:
+    """The port opened: wait for READY."""
+    return replace(link, phase=Phase.WAITING_FOR_READY, since_ns=now_ns, last_rx_ns=now_ns,
+                   reason="")  # fmt: skip
+
+
+def on_open_failed(link: Link, now_ns: int, params: LinkParams, reason: str) -> Link:
+    """The port would not open: schedule the next attempt."""
+    failures = link.failures + 1
+    retry = now_ns + _ns(backoff_s(failures, params))
+    return replace(link, phase=Phase.RECONNECTING, since_ns=now_ns, retry_at_ns=retry,
+                   failures=failures, reason=reason)  # fmt: skip
+
+
+def _lost(link: Link, now_ns: int, reason: str) -> Link:
+    return replace(link, phase=Phase.LOST, since_ns=now_ns, reason=reason,
+                   reconnects=link.reconnects + 1)  # fmt: skip
+
+
+def on_ready(link: Link, now_ns: int, protocol_version: int) -> Link:
+    """READY received: run if the version matches, otherwise the link is lost."""
+    if protocol_version != PROTOCOL_VERSION:
+        return _lost(link, now_ns, f"follower speaks protocol {protocol_version}, "
+                                   f"gateway {PROTOCOL_VERSION}")  # fmt: skip
+    return replace(link, phase=Phase.RUNNING, since_ns=now_ns, last_rx_ns=now_ns, failures=0,
+                   reason="")  # fmt: skip
+
+
+def on_telemetry(link: Link, now_ns: int) -> Link:
+    """TELEMETRY received (refreshes the silence timer)."""
+    return replace(link, last_rx_ns=now_ns)
+
+
+def on_io_error(link: Link, now_ns: int, reason: str) -> Link:
+    """The port failed (read/write error, peer closed)."""
+    if link.phase in (Phase.LOST, Phase.RECONNECTING):
+        return link
+    return _lost(link, now_ns, reason)
+
+
+def on_check(link: Link, now_ns: int, params: LinkParams) -> Link:
+    """Apply the READY and TELEMETRY timeouts."""
+    if link.phase is Phase.WAITING_FOR_READY and now_ns - link.since_ns > _ns(
+        params.ready_timeout_s
+    ):
+        return _lost(link, now_ns, f"no READY within {params.ready_timeout_s} s")
+    if link.phase is Phase.RUNNING and now_ns - link.last_rx_ns > _ns(params.telemetry_timeout_s):
+        return _lost(link, now_ns, f"no TELEMETRY for {params.telemetry_timeout_s} s")
+    return link
+
+
+def on_closed(link: Link, now_ns: int, params: LinkParams) -> Link:
+    """The shell closed a lost port: reconnect after the back-off."""
+    failures = link.failures + 1
+    retry = now_ns + _ns(backoff_s(failures, params))
+    return replace(link, phase=Phase.RECONNECTING, since_ns=now_ns, retry_at_ns=retry,
+                   failures=failures)  # fmt: skip

@@ -1,0 +1,134 @@
+"""Gateway forwarding and link supervision state machines, time injected."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from services.gateway import link as lk
+from services.gateway.protocol import PROTOCOL_VERSION
+
+P = lk.LinkParams()
+MS = 1_000_000
+
+
+def test_forward_within_deadline_drop_after() -> None:
+    fw = lk.Forwarder()
+    fw, ok = lk.on_command(fw, stamp_ns=0, deadline_ns=100 * MS, now_ns=100 * MS)
+    assert ok and fw.forwarded == 1
+    fw, ok = lk.on_command(fw, stamp_ns=1, deadline_ns=100 * MS, now_ns=100 * MS + 1)
+    assert not ok and fw.dropped_late == 1 and fw.forwarded == 1
+
+
+def test_reordered_command_dropped() -> None:
+    fw = lk.Forwarder()
+    fw, _ = lk.on_command(fw, stamp_ns=20 * MS, deadline_ns=200 * MS, now_ns=30 * MS)
+    fw, ok = lk.on_command(fw, stamp_ns=10 * MS, deadline_ns=200 * MS, now_ns=31 * MS)
+    assert not ok and fw.dropped_reordered == 1
+
+
+def test_stop_when_stale_and_repeated() -> None:
+    fw = lk.Forwarder()
+    fw, _ = lk.on_command(fw, 0, 10**12, now_ns=0)
+    fw, stop = lk.on_tick(fw, 100 * MS, P)
+    assert not stop  # exactly at the limit: not yet stale
+    fw, stop = lk.on_tick(fw, 100 * MS + 1, P)
+    assert stop and fw.stops_sent == 1
+    fw, stop = lk.on_tick(fw, 150 * MS, P)
+    assert not stop
+    fw, stop = lk.on_tick(fw, 200 * MS + 1, P)
+    assert stop and fw.stops_sent == 2
+    fw, _ = lk.on_command(fw, 1, 10**12, now_ns=210 * MS)  # stream resumes
+    fw, stop = lk.on_tick(fw, 250 * MS, P)
+    assert not stop and fw.last_stop_ns is None
+
+
+def test_stop_before_any_command() -> None:
+    _, stop = lk.on_tick(lk.Forwarder(), 0, P)
+    assert stop
+
+
+@given(st.lists(st.tuples(st.sampled_from(["cmd", "late", "tick"]), st.integers(0, 50 * MS)),
+                max_size=60))  # fmt: skip
+def test_never_more_than_stale_limit_without_command_or_stop(
+    events: list[tuple[str, int]],
+) -> None:
+    """Ticking at >= 1 kHz, the gap between the last forwarded command or STOP and now never
+    exceeds stale_after + stop_repeat (+ one tick)."""
+    fw, now = lk.Forwarder(), 0
+    last_out = 0
+    for kind, dt in events:
+        for _ in range(dt // MS):
+            now += MS
+            fw, stop = lk.on_tick(fw, now, P)
+            if stop:
+                last_out = now
+            assert now - last_out <= (P.stale_after_s + P.stop_repeat_s) * 1e9 + MS
+        if kind == "cmd":
+            fw, ok = lk.on_command(fw, now, now + 50 * MS, now)
+            assert ok
+            last_out = now
+        elif kind == "late":
+            fw, ok = lk.on_command(fw, now, now - 1, now)
+            assert not ok
+
+
+def test_next_tick_ns_points_at_the_stop_time() -> None:
+    fw, _ = lk.on_command(lk.Forwarder(), 0, 10**12, now_ns=0)
+    due = lk.next_tick_ns(fw, 10 * MS, P)
+    assert not lk.on_tick(fw, due - 1, P)[1]
+    fw, stop = lk.on_tick(fw, due, P)
+    assert stop
+    due2 = lk.next_tick_ns(fw, due, P)
+    assert due2 == due + 100 * MS
+    assert lk.on_tick(fw, due2, P)[1]
+
+
+def test_link_happy_path() -> None:
+    link = lk.Link()
+    assert lk.should_open(link, 0)
+    link = lk.on_opened(link, 0)
+    assert link.phase is lk.Phase.WAITING_FOR_READY and not lk.should_open(link, 0)
+    link = lk.on_ready(link, 1_200 * MS, PROTOCOL_VERSION)
+    assert link.phase is lk.Phase.RUNNING and link.failures == 0
+    link = lk.on_telemetry(link, 1_600 * MS)
+    assert lk.on_check(link, 2_100 * MS, P).phase is lk.Phase.RUNNING
+    assert lk.on_check(link, 2_100 * MS + 1, P).phase is lk.Phase.LOST
+
+
+def test_ready_timeout_and_version_mismatch_lose_the_link() -> None:
+    link = lk.on_opened(lk.Link(), 0)
+    assert lk.on_check(link, 3_000 * MS, P).phase is lk.Phase.WAITING_FOR_READY
+    lost = lk.on_check(link, 3_000 * MS + 1, P)
+    assert lost.phase is lk.Phase.LOST and "READY" in lost.reason
+    bad = lk.on_ready(link, 10, PROTOCOL_VERSION + 1)
+    assert bad.phase is lk.Phase.LOST and "protocol" in bad.reason
+
+
+def test_exponential_backoff_capped_and_reset_by_ready() -> None:
+    link, now, delays = lk.Link(), 0, []
+    for _ in range(7):
+        link = lk.on_open_failed(link, now, P, "no such port")
+        delays.append((link.retry_at_ns - now) / 1e9)
+        assert not lk.should_open(link, link.retry_at_ns - 1)
+        now = link.retry_at_ns
+        assert lk.should_open(link, now)
+    assert delays == [0.5, 1.0, 2.0, 4.0, 8.0, 8.0, 8.0]
+    link = lk.on_ready(lk.on_opened(link, now), now, PROTOCOL_VERSION)
+    link = lk.on_closed(lk.on_io_error(link, now, "EIO"), now, P)
+    assert link.phase is lk.Phase.RECONNECTING and link.retry_at_ns - now == 500 * MS
+    assert link.reconnects == 1
+
+
+def test_io_error_only_counts_once() -> None:
+    link = lk.on_ready(lk.on_opened(lk.Link(), 0), 0, PROTOCOL_VERSION)
+    link = lk.on_io_error(link, 1, "a")
+    assert lk.on_io_error(link, 2, "b") == link
+
+
+def test_bad_params_rejected() -> None:
+    with pytest.raises(lk.ParamsError):
+        lk.LinkParams(stale_after_s=0)
+    with pytest.raises(lk.ParamsError):
+        lk.LinkParams(backoff_initial_s=2, backoff_max_s=1)
