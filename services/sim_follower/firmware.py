@@ -1,0 +1,209 @@
+"""The follower's serial-side firmware logic, byte level, as the Arduino Mega must behave.
+
+Protocol: docs/protocol.md (version 1), codec ``services.gateway.protocol``. The behaviour:
+
+* **Boot** (power-on, or a port open resetting the Mega): every motor stopped, the
+  outriggers held, READY (seq 0) sent once.
+* **MOTION_COMMAND** (valid frames only): its set-points become the motor targets (mm/s on
+  the wire, m/s here) and it re-arms the watchdog; the EMERGENCY_STOP flag instead stops every
+  axis (hard stop) while still re-arming the watchdog, because the host is alive and asking
+  for a stop. A valid command without the flag clears EMERGENCY_STOP and WATCHDOG_TRIPPED.
+* **STOP**: every axis stops at once (hard stop) and EMERGENCY_STOP is set until the next
+  valid MOTION_COMMAND. STOP does not re-arm the watchdog (docs/protocol.md §3.2).
+* **Watchdog**: when ``now - last valid MOTION_COMMAND >= 250 ms`` (or no command since boot)
+  every motor is hard-stopped and WATCHDOG_TRIPPED is set. It is evaluated at every
+  :meth:`Firmware.control` call, so the stop lands at most one control period after the
+  250 ms mark (0 ms late when the control tick falls on it).
+* **TELEMETRY** at a fixed rate (30 Hz default: one VL53L0X 33 ms timing budget per reading),
+  scheduled on the boot clock (k * period) so that it does not drift; RX_REJECTED reports
+  frames rejected since the previous TELEMETRY.
+
+Pure: no port, no clock. Time arrives as ``now_ns``; bytes in and out are arguments and
+return values. State lives in the :class:`Firmware` object and is inspectable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from services.gateway.protocol import (
+    CommandFlags,
+    Decoder,
+    Fault,
+    MotionFrame,
+    Outrigger,
+    OutriggerState,
+    ReadyFrame,
+    StopFrame,
+    TelemetryFrame,
+    encode,
+    next_seq,
+)
+from services.sim_follower.robot import STOPPED, ActuatorTargets, OutriggerCommand, RobotState
+from services.sim_follower.world import RangeReading
+
+WATCHDOG_TIMEOUT_NS = 250_000_000
+DEFAULT_TELEMETRY_HZ = 30.0
+_NS_PER_S = 1_000_000_000
+_OUTRIGGER_COMMAND: dict[Outrigger, OutriggerCommand] = {
+    Outrigger.HOLD: "hold",
+    Outrigger.RETRACT: "retract",
+    Outrigger.DEPLOY: "deploy",
+}
+_OUTRIGGER_STATE = {
+    "retracted": OutriggerState.RETRACTED,
+    "deployed": OutriggerState.DEPLOYED,
+    "moving": OutriggerState.MOVING,
+}
+
+
+class FirmwareError(ValueError):
+    """Base class of this module's errors."""
+
+
+class ClockError(FirmwareError):
+    """Time went backwards between calls."""
+
+
+@dataclass(frozen=True, slots=True)
+class Control:
+    """What the firmware tells the motor drivers for the next step."""
+
+    targets: ActuatorTargets
+    hard_stop: bool
+    watchdog_tripped: bool
+    emergency_stop: bool
+
+
+class Firmware:
+    """The follower's command handling, watchdog and telemetry schedule."""
+
+    def __init__(self, telemetry_hz: float = DEFAULT_TELEMETRY_HZ) -> None:
+        if telemetry_hz <= 0:
+            raise FirmwareError(f"telemetry_hz={telemetry_hz!r} must be positive")
+        self.telemetry_hz = telemetry_hz
+        self.boot_ns = 0
+        self._reset(0)
+
+    def _reset(self, now_ns: int) -> None:
+        self.boot_ns = now_ns
+        self.decoder = Decoder()
+        self.targets: ActuatorTargets = STOPPED
+        self.last_command_ns: int | None = None
+        self.last_command_seq = 0
+        self.emergency_stop = False
+        self.stop_frames = 0
+        self.tx_seq = 0
+        self.telemetry_sent = 0
+        self._rejected_reported = 0
+        self._last_now_ns = now_ns
+
+    def boot(self, now_ns: int) -> bytes:
+        """Reset everything (a Mega reset) and return the READY frame to send."""
+        self._reset(now_ns)
+        return self._send(ReadyFrame())
+
+    def _send(self, frame: ReadyFrame | TelemetryFrame) -> bytes:
+        data = encode(frame, self.tx_seq)
+        self.tx_seq = next_seq(self.tx_seq)
+        return data
+
+    def _clock(self, now_ns: int) -> None:
+        if now_ns < self._last_now_ns:
+            raise ClockError(f"now_ns {now_ns} before {self._last_now_ns}")
+        self._last_now_ns = now_ns
+
+    def receive(self, data: bytes, now_ns: int) -> None:
+        """Consume bytes from the host that arrived by ``now_ns``."""
+        self._clock(now_ns)
+        for decoded in self.decoder.feed(data):
+            frame = decoded.frame
+            if isinstance(frame, MotionFrame):
+                self._on_motion(frame, decoded.seq, now_ns)
+            elif isinstance(frame, StopFrame):
+                self._stop()
+            # TELEMETRY and READY from the host are valid frames in the wrong direction:
+            # nothing to do, and they must not re-arm the watchdog.
+
+    def _on_motion(self, frame: MotionFrame, seq: int, now_ns: int) -> None:
+        self.last_command_ns = now_ns
+        self.last_command_seq = seq
+        if frame.flags & CommandFlags.EMERGENCY_STOP:
+            self._stop()
+            return
+        self.emergency_stop = False
+        self.targets = ActuatorTargets(
+            left_mps=frame.left_wheel_mm_s / 1000.0,
+            right_mps=frame.right_wheel_mm_s / 1000.0,
+            lift_mps=frame.lift_mm_s / 1000.0,
+            arm_mps=frame.arm_mm_s / 1000.0,
+            outrigger=_OUTRIGGER_COMMAND[frame.outrigger],
+        )
+
+    def _stop(self) -> None:
+        self.emergency_stop = True
+        self.stop_frames += 1
+        self.targets = STOPPED
+
+    def watchdog_tripped(self, now_ns: int) -> bool:
+        """No valid MOTION_COMMAND in the last 250 ms (or none since boot)."""
+        last = self.last_command_ns
+        return last is None or now_ns - last >= WATCHDOG_TIMEOUT_NS
+
+    def control(self, now_ns: int) -> Control:
+        """Motor targets for the step starting at ``now_ns``, after the watchdog check."""
+        self._clock(now_ns)
+        tripped = self.watchdog_tripped(now_ns)
+        if tripped:
+            self.targets = STOPPED
+        stop = tripped or self.emergency_stop
+        return Control(STOPPED if stop else self.targets, stop, tripped, self.emergency_stop)
+
+    def telemetry_due(self, now_ns: int) -> bool:
+        """Whether the next scheduled TELEMETRY is due at ``now_ns``."""
+        due_ns = self.boot_ns + round(self.telemetry_sent * _NS_PER_S / self.telemetry_hz)
+        return now_ns >= due_ns
+
+    def faults(self, now_ns: int, robot: RobotState) -> Fault:
+        """The fault bits as of ``now_ns``."""
+        bits = Fault.NONE
+        if self.watchdog_tripped(now_ns):
+            bits |= Fault.WATCHDOG_TRIPPED
+        if self.emergency_stop:
+            bits |= Fault.EMERGENCY_STOP
+        if self.decoder.rejected_total > self._rejected_reported:
+            bits |= Fault.RX_REJECTED
+        if robot.at_limit:
+            bits |= Fault.LIMIT_REACHED
+        return bits
+
+    def telemetry(
+        self, now_ns: int, robot: RobotState, readings: tuple[RangeReading, ...]
+    ) -> bytes:
+        """Encode one TELEMETRY frame for the state at ``now_ns`` and advance the schedule.
+
+        ``readings`` must be in the protocol's SENSOR_POSITIONS order.
+        """
+        self._clock(now_ns)
+        if len(readings) != 4:
+            raise FirmwareError(f"need four range readings, got {len(readings)}")
+        frame = TelemetryFrame(
+            ranges_mm=(readings[0].range_mm, readings[1].range_mm,
+                       readings[2].range_mm, readings[3].range_mm),
+            range_status=(readings[0].status, readings[1].status,
+                          readings[2].status, readings[3].status),
+            left_wheel_mm_s=robot.left_mps * 1000.0,
+            right_wheel_mm_s=robot.right_mps * 1000.0,
+            lift_position_mm=robot.lift_m * 1000.0,
+            arm_position_mm=robot.arm_m * 1000.0,
+            outrigger=_OUTRIGGER_STATE[robot.outrigger],
+            faults=self.faults(now_ns, robot),
+            uptime_ms=((now_ns - self.boot_ns) // 1_000_000) & 0xFFFF_FFFF,
+            last_command_seq=self.last_command_seq,
+        )  # fmt: skip
+        self._rejected_reported = self.decoder.rejected_total
+        # Next slot strictly after now: a late caller skips missed slots instead of bursting.
+        elapsed_ns = now_ns - self.boot_ns
+        self.telemetry_sent = max(self.telemetry_sent + 1,
+                                  int(elapsed_ns * self.telemetry_hz // _NS_PER_S) + 1)
+        return self._send(frame)
