@@ -142,13 +142,13 @@ class IntentionEstimate(Message):
     """The estimator's output at one sample: the behavior-map point and the chosen behavior."""
 
     header: Header = Field(description="Stamp (estimate time), sequence and source")
-    movement: Unit = Field(description="Raw degree of movement d_M, equation (1)")
-    arm: Unit = Field(description="Raw degree of arm operation d_A, equation (1)")
-    risk: Unit = Field(description="Raw degree of risk d_R, equation (1)")
-    movement_corrected: float = Field(description="d'_M from equation (2)")
-    arm_corrected: float = Field(description="d'_A from equation (2)")
-    risk_corrected: float = Field(
-        description="Risk used on the map (d'_R, or max under conservative)"
+    movement: Unit | None = Field(description="Raw degree of movement d_M (eq. 1); null if stale")
+    arm: Unit | None = Field(description="Raw degree of arm operation d_A (eq. 1); null if stale")
+    risk: Unit | None = Field(description="Raw degree of risk d_R (eq. 1); null if stale")
+    movement_corrected: float | None = Field(description="d'_M from equation (2); null if stale")
+    arm_corrected: float | None = Field(description="d'_A from equation (2); null if stale")
+    risk_corrected: float | None = Field(
+        description="Risk used on the map (d'_R, or max(d_R, d'_R) if conservative); null if stale"
     )
     behavior: Behavior = Field(description="Behavior from the corrected point (Table 2)")
     raw_behavior: Behavior = Field(description="Behavior the raw point alone would give")

@@ -67,7 +67,11 @@ def run_service(
     serve: Serve[S],
     argv: Sequence[str] | None = None,
 ) -> int:
-    """Load settings, open the bus, declare ``alive/<name>``, call ``serve`` until stopped."""
+    """Load settings, open the bus, declare ``alive/<name>``, call ``serve`` until stopped.
+
+    ``serve`` may raise ConfigError for a setting it can only check at start (a referenced
+    file), DeviceUnavailable when its device will not open.
+    """
     args = _parse_args(name, argv)
     try:
         settings = load_settings(settings_model, name, args.config)
@@ -93,6 +97,9 @@ def _serve_on_bus(name: str, settings: S, serve: Serve[S], stop: threading.Event
     try:
         bus.declare_alive(name)
         serve(settings, bus, stop)
+    except ConfigError as exc:
+        log.error("%s", exc)
+        return EXIT_CONFIG
     except DeviceUnavailable as exc:
         log.error("device unavailable: %s", exc)
         return EXIT_DEVICE

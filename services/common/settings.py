@@ -82,9 +82,20 @@ class ServiceSettings(BaseSettings):
 S = TypeVar("S", bound=ServiceSettings)
 
 
+def config_dir() -> Path:
+    """``$LFR_CONFIG_DIR``, defaulting to ./config."""
+    return Path(os.environ.get(CONFIG_DIR_ENV, "config"))
+
+
+def resolve_config_file(name: str) -> Path:
+    """A file named in settings: absolute as given, else relative to the config dir."""
+    path = Path(name)
+    return path if path.is_absolute() else config_dir() / path
+
+
 def default_config_path(service: str) -> Path:
-    """``$LFR_CONFIG_DIR/<service>.yaml``, the config dir defaulting to ./config."""
-    return Path(os.environ.get(CONFIG_DIR_ENV, "config")) / f"{service}.yaml"
+    """``$LFR_CONFIG_DIR/<service>.yaml``."""
+    return config_dir() / f"{service}.yaml"
 
 
 def _format_errors(exc: ValidationError, origin: str) -> str:

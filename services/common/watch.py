@@ -30,12 +30,18 @@ def format_estimate(msg: IntentionEstimate, now: int) -> str:
     age = "  -  " if msg.oldest_input_age_s is None else f"{msg.oldest_input_age_s:5.2f}"
     lag_s = (now - msg.header.stamp_ns) / 1e9
     flag = f" STALE({msg.stale_reason})" if msg.stale else ""
+    raw = "  ".join(_index(v) for v in (msg.movement, msg.arm, msg.risk))
+    kept = "  ".join(
+        _index(v) for v in (msg.movement_corrected, msg.arm_corrected, msg.risk_corrected)
+    )
     return (
         f"{msg.header.seq:6d} {msg.behavior:<27} {msg.raw_behavior:<27} "
-        f"{msg.movement:+.2f}  {msg.arm:+.2f}  {msg.risk:+.2f} | "
-        f"{msg.movement_corrected:+.2f}  {msg.arm_corrected:+.2f}  {msg.risk_corrected:+.2f} | "
-        f"{age} (+{lag_s * 1000:.0f} ms){flag}"
+        f"{raw} | {kept} | {age} (+{lag_s * 1000:.0f} ms){flag}"
     )
+
+
+def _index(value: float | None) -> str:
+    return "  -  " if value is None else f"{value:+.2f}"
 
 
 def format_raw(sample: RawSample) -> str:

@@ -1,0 +1,4 @@
+# intention service: the live estimator. Estimator parameters live in estimator.yaml.
+rate_hz: 5.0            # the paper samples every 0.2 s
+max_input_age_s: 0.5    # an input older than this gives a stale stop
+estimator_file: estimator.yaml

@@ -1,0 +1,3 @@
+from services.intention.service import main
+
+main()

@@ -1,0 +1,121 @@
+"""intention: the live operating-intention estimator (paper §3–4).
+
+Subscribes: leader/force, leader/step_length, follower/obstacle.
+Publishes:  intention/estimate at ``rate_hz`` (5 Hz as in the paper), and
+            intention/misoperation whenever an episode of history overriding the input closes.
+Config:     config/intention.yaml; the estimator's parameters from ``estimator_file``
+            (config/estimator.yaml) unless given inline under ``estimator``.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+from pydantic import Field
+
+from schemas.messages import IntentionEstimate, MisoperationEpisode
+from schemas.topics import ESTIMATE, FORCE, MISOPERATION, OBSTACLE, STEP_LENGTH
+from services.common.bus import Bus, Publisher
+from services.common.clock import now_ns
+from services.common.runner import main_for
+from services.common.settings import ConfigError, ServiceSettings, resolve_config_file
+from services.intention.estimator import EstimateResult, LiveEstimator
+from services.intention.estimator import MisoperationEpisode as Episode
+from services.intention.inputs import Gathered, gather
+from services.intention.params import EstimatorParams, ParamsError, load_params
+
+NAME = "intention"
+SUBSCRIBES = (FORCE, STEP_LENGTH, OBSTACLE)
+PUBLISHES = (ESTIMATE, MISOPERATION)
+
+
+class IntentionSettings(ServiceSettings):
+    rate_hz: float = Field(default=5.0, gt=0, le=2000, description="Estimate rate [Hz]")
+    max_input_age_s: float = Field(
+        default=0.5, gt=0, description="Inputs older than this give a stale stop [s]"
+    )
+    estimator_file: str = Field(
+        default="estimator.yaml", description="Estimator parameters, relative to the config dir"
+    )
+    estimator: EstimatorParams | None = Field(
+        default=None, description="Inline estimator parameters (override estimator_file)"
+    )
+
+
+def estimator_params(settings: IntentionSettings) -> EstimatorParams:
+    if settings.estimator is not None:
+        return settings.estimator
+    try:
+        return load_params(resolve_config_file(settings.estimator_file))
+    except ParamsError as exc:
+        raise ConfigError(str(exc)) from exc
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def to_message(
+    pub: Publisher[IntentionEstimate], result: EstimateResult, used: Gathered
+) -> IntentionEstimate:
+    return IntentionEstimate(
+        header=pub.header(result.stamp_ns),
+        movement=_finite(result.movement),
+        arm=_finite(result.arm),
+        risk=_finite(result.risk),
+        movement_corrected=_finite(result.movement_corrected),
+        arm_corrected=_finite(result.arm_corrected),
+        risk_corrected=_finite(result.risk_corrected),
+        behavior=result.behavior,
+        raw_behavior=result.raw_behavior,
+        stale=result.stale,
+        stale_reason=used.stale_reason,
+        force_stamp_ns=used.force_stamp_ns,
+        step_length_stamp_ns=used.step_length_stamp_ns,
+        obstacle_stamp_ns=used.obstacle_stamp_ns,
+        oldest_input_age_s=used.oldest_input_age_s,
+    )
+
+
+def episode_message(pub: Publisher[MisoperationEpisode], ep: Episode) -> MisoperationEpisode:
+    return MisoperationEpisode(
+        header=pub.header(ep.end_ns),
+        start_stamp_ns=ep.start_ns,
+        end_stamp_ns=ep.end_ns,
+        duration_s=ep.duration_s,
+        raw_behavior=ep.raw_behavior,
+        kept_behavior=ep.kept_behavior,
+        samples=ep.samples,
+    )
+
+
+def serve(settings: IntentionSettings, bus: Bus, stop: threading.Event) -> None:
+    estimator = LiveEstimator(estimator_params(settings))
+    forces, steps, obstacles = (bus.subscribe(t) for t in SUBSCRIBES)
+    estimates, episodes = bus.publisher(ESTIMATE), bus.publisher(MISOPERATION)
+    period_s = 1.0 / settings.rate_hz
+    next_s = time.monotonic()
+    while not stop.is_set():
+        now = now_ns()
+        force, step, obstacle = (inbox.latest() for inbox in (forces, steps, obstacles))
+        used = gather(
+            None if force is None else force.msg,
+            None if step is None else step.msg,
+            None if obstacle is None else obstacle.msg,
+            now,
+            settings.max_input_age_s,
+        )
+        result = estimator.step(used.inputs, now)
+        estimates.put(to_message(estimates, result, used))
+        if result.episode is not None:
+            episodes.put(episode_message(episodes, result.episode))
+        next_s = max(next_s + period_s, time.monotonic() - period_s)  # no catch-up bursts
+        stop.wait(max(0.0, next_s - time.monotonic()))
+
+
+main = main_for(NAME, IntentionSettings, serve)
+
+if __name__ == "__main__":
+    main()
