@@ -8,8 +8,24 @@ import sys
 from collections.abc import Sequence
 
 
+# Service name (also its config file stem and liveliness name) → module with ``main``.
+SERVICES = {
+    "leader_sensor": "services.leader_sensor.service",
+    "sim_leptrino": "services.leader_sensor.sim_device",
+    "vision": "services.vision.service",
+    "intention": "services.intention.service",
+    "motion": "services.motion.service",
+    "gateway": "services.gateway.service",
+    "sim_follower": "services.sim_follower.service",
+    "recorder": "services.recorder.service",
+    "replay": "services.replay.service",
+}
+
+
 def resolve(name: str) -> str:
-    """Module holding the service's ``main``: ``services.<name>.service`` or ``services.<name>``."""
+    """Module holding the service's ``main``: from SERVICES, else ``services.<name>[.service]``."""
+    if name in SERVICES:
+        return SERVICES[name]
     for candidate in (f"services.{name}.service", f"services.{name}"):
         try:
             importlib.import_module(candidate)

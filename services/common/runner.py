@@ -118,4 +118,6 @@ def main_for(name: str, settings_model: type[S], serve: Serve[S]) -> Callable[..
     def main(argv: Sequence[str] | None = None) -> None:
         sys.exit(run_service(name, settings_model, serve, argv))
 
+    main.settings_model = settings_model  # type: ignore[attr-defined]  # for contract tests
+    main.service_name = name  # type: ignore[attr-defined]
     return main
