@@ -7,7 +7,6 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-
 # Service name (also its config file stem and liveliness name) → module with ``main``.
 SERVICES = {
     "leader_sensor": "services.leader_sensor.service",
