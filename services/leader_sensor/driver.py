@@ -1,0 +1,145 @@
+"""The I/O side of the Leptrino link: a thin loop between a pyserial port and the session.
+
+The port is whatever ``serial.serial_for_url(url, baudrate=460800, timeout=read_timeout_s)``
+returns: ``/dev/ttyACM0`` on hardware (460800 8N1, SPEC113 §2.1; ignored by USB-CDC) or
+``socket://host:port`` for the simulator. Reads ask for up to ``READ_CHUNK`` bytes and
+return after ``read_timeout_s`` with what has arrived (pyserial's ``in_waiting`` is 0/1 on
+``socket://``, so reads are never sized from it). All protocol logic lives in
+:class:`~services.leader_sensor.session.SensorSession`; this module only moves bytes, reads
+the monotonic clock and turns port failures into :class:`PortLost`.
+
+Frame stamps: USB delivers several frames per read, all seen at the same instant. The last
+frame of a read gets the read time; earlier ones are spaced back by the nominal sample period
+(from the product-info output rate, default 1.2 kHz), never earlier than the previous stamp.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import serial
+
+from services.leader_sensor import leptrino as lp
+from services.leader_sensor.session import Phase, SensorSession, SessionParams
+
+BAUDRATE = 460800
+READ_CHUNK = 4096
+DEFAULT_RATE_HZ = 1200.0
+
+
+class DriverError(Exception):
+    """Base of errors raised by the driver."""
+
+
+class PortLost(DriverError):
+    """The serial port could not be opened, or failed while in use."""
+
+
+class SerialPort(Protocol):
+    """The part of a pyserial ``Serial`` the driver uses."""
+
+    def read(self, size: int = 1) -> bytes: ...
+
+    def write(self, data: bytes, /) -> int | None: ...
+
+    def close(self) -> None: ...
+
+
+def open_port(url: str, read_timeout_s: float) -> SerialPort:
+    """Open a pyserial URL; :class:`PortLost` if it will not open."""
+    try:
+        port: SerialPort = serial.serial_for_url(url, baudrate=BAUDRATE, timeout=read_timeout_s)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise PortLost(f"{url}: {exc}") from exc
+    return port
+
+
+@dataclass(frozen=True, slots=True)
+class StampedFrame:
+    """A data frame with its monotonic receive stamp."""
+
+    mono_ns: int
+    frame: lp.DataFrame
+
+
+class LeptrinoDriver:
+    """Start-up and streaming over one open port."""
+
+    def __init__(
+        self,
+        port: SerialPort,
+        params: SessionParams | None = None,
+        clock: Callable[[], int] = time.monotonic_ns,
+    ) -> None:
+        self.port = port
+        self.session = SensorSession(params or SessionParams())
+        self._clock = clock
+        self._period_ns = round(1e9 / DEFAULT_RATE_HZ)
+        self._last_stamp_ns = 0
+        self._early: list[StampedFrame] = []
+
+    def start(self, timeout_s: float = 10.0) -> tuple[lp.ProductInfo, lp.RatedValues]:
+        """Run the start-up sequence until streaming; product info and rated values.
+
+        Raises :class:`~services.leader_sensor.session.StartupFailed` (sensor refused) or
+        :class:`PortLost`; frames that arrive with the start ack are kept for :meth:`read`.
+        """
+        deadline = self._clock() + round(timeout_s * 1e9)
+        self.session.begin(self._clock())
+        self._flush()
+        while self.session.phase != Phase.STREAMING:
+            if self._clock() > deadline:
+                raise PortLost(f"start-up not complete after {timeout_s} s")
+            self._early += self.read()
+        info, rated = self.session.product_info, self.session.rated_values
+        assert info is not None and rated is not None  # set before STREAMING by construction
+        if info.output_rate_hz:
+            self._period_ns = round(1e9 / info.output_rate_hz)
+        return info, rated
+
+    def read(self) -> list[StampedFrame]:
+        """One port read: the data frames it completed (empty before streaming)."""
+        if self._early:
+            early, self._early = self._early, []
+            return early
+        data = self._read()
+        now = self._clock()
+        frames = self.session.receive(data, now)
+        self.session.poll(now)
+        self._flush()
+        return self._stamp(frames, now)
+
+    def close(self) -> None:
+        """Stop streaming (best effort) and close the port."""
+        self.session.stop()
+        with contextlib.suppress(PortLost):  # a port already gone only needs closing
+            self._flush()
+        self.port.close()
+
+    def _read(self) -> bytes:
+        try:
+            return self.port.read(READ_CHUNK)
+        except (serial.SerialException, OSError) as exc:
+            raise PortLost(str(exc)) from exc
+
+    def _flush(self) -> None:
+        out = self.session.data_to_send()
+        if not out:
+            return
+        try:
+            self.port.write(out)
+        except (serial.SerialException, OSError) as exc:
+            raise PortLost(str(exc)) from exc
+
+    def _stamp(self, frames: list[lp.DataFrame], now_ns: int) -> list[StampedFrame]:
+        n = len(frames)
+        out = []
+        for i, frame in enumerate(frames):
+            stamp = max(self._last_stamp_ns + 1, now_ns - (n - 1 - i) * self._period_ns)
+            self._last_stamp_ns = stamp
+            out.append(StampedFrame(stamp, frame))
+        return out
