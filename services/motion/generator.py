@@ -51,11 +51,12 @@ Wheel speeds
     factor, which keeps the curvature.
 
 Outrigger interlock
-    The generator cannot see the outriggers directly. When the caller passes
-    ``outriggers_deployed`` (from the follower's telemetry) that report decides; when it
-    passes ``None`` the generator assumes the outriggers have reached the commanded state
-    ``outrigger_travel_s`` after it first commanded it. The arm moves only when deployed;
-    the wheels move only when retracted.
+    The generator cannot see the outriggers directly. The arm moves only once they are
+    deployed: when the caller passes ``outriggers_deployed`` (the follower's fresh report) that
+    report decides, otherwise ``outrigger_travel_s`` must have passed since the generator
+    first commanded "deploy". The wheels move only once they are retracted: the travel time
+    must have passed since "retract" was commanded and the follower must not report them
+    deployed (the report is a bool, so "not deployed" may still mean moving).
 """
 
 from __future__ import annotations
@@ -130,7 +131,7 @@ class MotionParams(BaseModel):
         default=1.0, gt=0, description="Full stop below this time-to-collision [s]"
     )
     estimate_max_age_s: float = Field(
-        default=0.3, gt=0, description="An estimate older than this stops everything [s]"
+        default=0.5, gt=0, description="An estimate older than this stops everything [s]"
     )
     force_max_age_s: float = Field(
         default=0.2, gt=0, description="A force sample older than this counts as zero [s]"
@@ -360,11 +361,17 @@ def _update_outrigger(state: GeneratorState, wanted: Outrigger, now_ns: int) -> 
 def _outrigger_reached(
     state: GeneratorState, now_ns: int, reported_deployed: bool | None, p: MotionParams
 ) -> bool:
-    """Whether the outriggers are where the state commands them (report first, else timer)."""
-    if reported_deployed is not None:
-        return reported_deployed == (state.outrigger == "deploy")
+    """Whether the outriggers are where the state commands them.
+
+    Deployed: the follower's report decides when there is one, else the travel timer.
+    Retracted: the report is only a bool (not deployed may still mean moving), so the timer
+    must have run out *and* the follower must not report them down.
+    """
     since = state.outrigger_moving_since_ns
-    return since is None or now_ns - since >= p.outrigger_travel_s * _NS_PER_S
+    timer_done = since is None or now_ns - since >= p.outrigger_travel_s * _NS_PER_S
+    if state.outrigger == "deploy":
+        return timer_done if reported_deployed is None else reported_deployed
+    return timer_done and reported_deployed is not True
 
 
 def _ramp_normal(state: GeneratorState, t: _Targets, dt_s: float, p: MotionParams) -> _Targets:

@@ -362,3 +362,13 @@ def test_limits_hold_for_any_behavior_sequence(
         if b in ("operate_arm", "avoid_during_arm_operation"):
             assert abs(sp.forward_mps) <= abs(prev.forward_mps)
         prev = state
+
+
+def test_wheels_wait_while_the_follower_still_reports_outriggers_down() -> None:
+    state, _ = run("operate_arm", (0.0, 0.0, 0.0), 2.0, outriggers_deployed=True)
+    _, out = run("move", (10.0, 0.0, 0.0), 3.0, state=state, start_ns=2 * NS,
+                 outriggers_deployed=True)
+    assert all(sp.forward_mps == 0.0 and sp.wheels_interlocked for sp in out[1:])
+    _, out = run("move", (10.0, 0.0, 0.0), 3.0, state=state, start_ns=2 * NS,
+                 outriggers_deployed=False)
+    assert out[-1].forward_mps > 0.0
