@@ -7,7 +7,8 @@ Source specifications accepted by :func:`open_source`:
 
 =================================  ==========================================================
 ``0``, ``2``, ``device:0``         camera device index for ``cv2.VideoCapture(int)``
-``/dev/video0``, ``device:/dev/…`` a V4L2 device path
+``/dev/video0``, ``device:/dev/…`` a V4L2 device path; ``device:`` forms take query keys
+                                   ``width``, ``height`` [px] and ``fps`` [Hz] to request
 ``file:///abs/clip.mp4``           a video file (``?loop=1`` restarts at the end)
 ``clip.mp4`` (any other string)    a video file path, relative or absolute
 ``sim:SCENARIO.yaml``              the simulated camera playing that scenario at 30 fps;
@@ -17,9 +18,12 @@ Source specifications accepted by :func:`open_source`:
                                    100→500→100 mm sweep
 =================================  ==========================================================
 
+Unknown query keys are an error (a typo should not be silently ignored). :func:`parse_source`
+checks a spec without opening anything, so settings can reject a bad one at start.
+
 ``read()`` returns an H×W×3 ``uint8`` BGR frame, or None when there is no frame: the end of
-a file, a camera that stopped delivering. Opening a source that cannot be opened raises
-:class:`SourceOpenError` (the service maps it to exit code 3).
+a file (then ``ended`` is True), a camera that stopped delivering. A source that cannot be
+opened raises :class:`SourceOpenError`.
 """
 
 from __future__ import annotations
@@ -27,8 +31,10 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
+from typing import Literal
 from urllib.parse import parse_qs, unquote, urlparse
 
 import cv2
@@ -91,6 +97,11 @@ class FrameSource(ABC):
     def close(self) -> None:
         """Release the device or file; further reads return None."""
 
+    @property
+    def ended(self) -> bool:
+        """True once a finite source (a video file) has delivered its last frame."""
+        return False
+
     def __enter__(self) -> FrameSource:
         return self
 
@@ -104,15 +115,33 @@ class FrameSource(ABC):
 
 
 class CaptureSource(FrameSource):
-    """A ``cv2.VideoCapture`` on a device index, a device path or a video file."""
+    """A ``cv2.VideoCapture`` on a device index, a device path or a video file.
 
-    def __init__(self, target: int | str, loop: bool = False) -> None:
-        self._target = target
+    ``finite`` marks a file: a failed read there is the end of the clip (``ended``), not a
+    lost device. ``properties`` are ``cv2.CAP_PROP_*`` values requested after opening
+    (frame size, rate); a camera may ignore them.
+    """
+
+    def __init__(
+        self,
+        target: int | str,
+        loop: bool = False,
+        finite: bool = False,
+        properties: dict[int, float] | None = None,
+    ) -> None:
         self._loop = loop
+        self._finite = finite
+        self._ended = False
         self._capture = cv2.VideoCapture(target)
         if not self._capture.isOpened():
             self._capture.release()
             raise SourceOpenError(f"cannot open video source {target!r}")
+        for prop, value in (properties or {}).items():
+            self._capture.set(prop, value)
+
+    @property
+    def ended(self) -> bool:
+        return self._ended
 
     def read(self) -> np.ndarray | None:
         ok, frame = self._capture.read()
@@ -120,7 +149,10 @@ class CaptureSource(FrameSource):
             # A file at its end: rewind once and retry; a device does not loop.
             self._capture.set(cv2.CAP_PROP_POS_FRAMES, 0)
             ok, frame = self._capture.read()
-        return frame if ok else None
+        if not ok:
+            self._ended = self._finite
+            return None
+        return frame
 
     def close(self) -> None:
         self._capture.release()
@@ -184,55 +216,104 @@ class SimCameraSource(FrameSource):
         self._closed = True
 
 
-def _flag(query: dict[str, list[str]], key: str, default: bool) -> bool:
-    values = query.get(key)
-    if not values:
-        return default
-    return values[-1].lower() not in ("0", "false", "no", "off")
+SourceKind = Literal["device", "file", "sim"]
+
+_QUERY_KEYS: dict[SourceKind, frozenset[str]] = {
+    "device": frozenset({"width", "height", "fps"}),
+    "file": frozenset({"loop"}),
+    "sim": frozenset({"fps", "seed", "realtime"}),
+}
 
 
-def _number(query: dict[str, list[str]], key: str, default: float) -> float:
-    values = query.get(key)
-    if not values:
-        return default
-    try:
-        return float(values[-1])
-    except ValueError as exc:
-        raise SourceSpecError(f"{key}={values[-1]!r} is not a number") from exc
+@dataclass(frozen=True, slots=True)
+class SourceSpec:
+    """A parsed frame source specification (see the module docstring)."""
+
+    kind: SourceKind
+    target: str  # device index or path, video file path, scenario path ("" = demo)
+    options: tuple[tuple[str, str], ...] = ()
+
+    def option(self, key: str) -> str | None:
+        return dict(self.options).get(key)
+
+    def number(self, key: str, default: float) -> float:
+        text = self.option(key)
+        if text is None:
+            return default
+        try:
+            value = float(text)
+        except ValueError as exc:
+            raise SourceSpecError(f"{key}={text!r} is not a number") from exc
+        if not (value >= 0 if key == "seed" else value > 0):
+            raise SourceSpecError(f"{key} must be positive, got {text!r}")
+        return value
+
+    def flag(self, key: str, default: bool) -> bool:
+        text = self.option(key)
+        return default if text is None else text.lower() not in ("0", "false", "no", "off")
 
 
-def _open_sim(path: str, query: dict[str, list[str]], params: SimCameraParams) -> SimCameraSource:
-    try:
-        scenario = load_scenario(path) if path else DEMO_SCENARIO
-    except ScenarioError as exc:
-        raise SourceOpenError(str(exc)) from exc
-    seed = int(_number(query, "seed", 0))
-    camera = SimCamera(scenario, params, seed=seed)
-    fps = _number(query, "fps", DEFAULT_SIM_FPS)
-    return SimCameraSource(camera, fps=fps, realtime=_flag(query, "realtime", True))
+def _with_options(kind: SourceKind, target: str, query: str, spec: str) -> SourceSpec:
+    options = tuple((k, v[-1]) for k, v in parse_qs(query, keep_blank_values=True).items())
+    unknown = {k for k, _ in options} - _QUERY_KEYS[kind]
+    if unknown:
+        allowed = ", ".join(sorted(_QUERY_KEYS[kind]))
+        raise SourceSpecError(f"unknown option(s) {sorted(unknown)} in {spec!r}; {kind}: {allowed}")
+    parsed = SourceSpec(kind, target, options)
+    for key in ("width", "height", "fps", "seed"):
+        parsed.number(key, 1.0)  # validate numbers now, not at open time
+    return parsed
 
 
-def _device_target(text: str) -> int | str:
-    return int(text) if text.isdigit() else text
-
-
-def open_source(spec: str, sim_params: SimCameraParams | None = None) -> FrameSource:
-    """Open the frame source named by ``spec`` (see the module docstring for the forms)."""
+def parse_source(spec: str) -> SourceSpec:
+    """Parse ``spec`` without opening anything; raises :class:`SourceSpecError`."""
     spec = spec.strip()
     if not spec:
         raise SourceSpecError("empty frame source")
-    if spec.isdigit():
-        return CaptureSource(int(spec))
+    if spec.isdigit() or spec.startswith("/dev/"):
+        return SourceSpec("device", spec)
     url = urlparse(spec)
-    query = parse_qs(url.query)
-    if url.scheme == "sim":
-        return _open_sim(unquote(url.path), query, sim_params or SimCameraParams())
-    if url.scheme == "device":
-        return CaptureSource(_device_target(unquote(url.path)))
-    if url.scheme == "file":
-        return CaptureSource(unquote(url.path), loop=_flag(query, "loop", False))
-    if spec.startswith("/dev/"):
-        return CaptureSource(spec)
+    if url.scheme in ("sim", "device", "file"):
+        kind: SourceKind = url.scheme  # type: ignore[assignment]
+        return _with_options(kind, unquote(url.path), url.query, spec)
     if url.scheme and len(url.scheme) > 1:  # "C:" style drive letters are paths
         raise SourceSpecError(f"unknown frame source scheme {url.scheme!r} in {spec!r}")
-    return CaptureSource(str(Path(spec)))
+    return SourceSpec("file", spec)
+
+
+def _open_sim(spec: SourceSpec, params: SimCameraParams) -> SimCameraSource:
+    try:
+        scenario = load_scenario(spec.target) if spec.target else DEMO_SCENARIO
+    except ScenarioError as exc:
+        raise SourceOpenError(str(exc)) from exc
+    camera = SimCamera(scenario, params, seed=int(spec.number("seed", 0)))
+    fps = spec.number("fps", DEFAULT_SIM_FPS)
+    return SimCameraSource(camera, fps=fps, realtime=spec.flag("realtime", True))
+
+
+def _open_device(spec: SourceSpec) -> CaptureSource:
+    if not spec.target:
+        raise SourceSpecError("device: needs an index or a path, e.g. device:0")
+    props = {
+        prop: spec.number(key, 0.0)
+        for key, prop in (
+            ("width", cv2.CAP_PROP_FRAME_WIDTH),
+            ("height", cv2.CAP_PROP_FRAME_HEIGHT),
+            ("fps", cv2.CAP_PROP_FPS),
+        )
+        if spec.option(key) is not None
+    }
+    target: int | str = int(spec.target) if spec.target.isdigit() else spec.target
+    return CaptureSource(target, properties=props)
+
+
+def open_source(
+    spec: str | SourceSpec, sim_params: SimCameraParams | None = None
+) -> FrameSource:
+    """Open the frame source named by ``spec`` (see the module docstring for the forms)."""
+    parsed = parse_source(spec) if isinstance(spec, str) else spec
+    if parsed.kind == "sim":
+        return _open_sim(parsed, sim_params or SimCameraParams())
+    if parsed.kind == "device":
+        return _open_device(parsed)
+    return CaptureSource(str(Path(parsed.target)), loop=parsed.flag("loop", False), finite=True)

@@ -17,6 +17,7 @@ from services.vision.frames import (
     SourceOpenError,
     SourceSpecError,
     open_source,
+    parse_source,
 )
 from services.vision.sim_camera import SimCamera, SimCameraParams
 from services.vision.step_length import StepLengthParams, measure
@@ -140,6 +141,13 @@ def test_video_file_reads_every_frame_then_none(video_file, form):
     assert len(levels) == 3 and levels == sorted(levels) and levels[0] < 20 < 180 < levels[2]
 
 
+def test_video_file_end_is_ended_not_a_lost_device(video_file):
+    with open_source(str(video_file)) as source:
+        while source.read() is not None:
+            assert not source.ended
+        assert source.ended
+
+
 def test_video_file_loops_on_request(video_file):
     with open_source(f"file://{video_file}?loop=1") as source:
         frames = [source.read() for _ in range(7)]
@@ -152,6 +160,11 @@ def test_video_file_loops_on_request(video_file):
         ("", SourceSpecError),
         ("rtsp://camera/stream", SourceSpecError),
         ("sim:steps.yaml?fps=fast", SourceSpecError),
+        ("sim:steps.yaml?fsp=30", SourceSpecError),
+        ("sim:steps.yaml?seed=-1", SourceSpecError),
+        ("device:", SourceSpecError),
+        ("device:0?width=0", SourceSpecError),
+        ("file:///clip.mp4?fps=30", SourceSpecError),
         ("sim:/nonexistent/scenario.yaml", SourceOpenError),
         ("/nonexistent/clip.mp4", SourceOpenError),
         ("file:///nonexistent/clip.mp4", SourceOpenError),
@@ -161,6 +174,25 @@ def test_bad_specs_raise(spec, error, scenario_file, monkeypatch):
     monkeypatch.chdir(scenario_file.parent)
     with pytest.raises(error):
         open_source(spec)
+
+
+@pytest.mark.parametrize(
+    ("spec", "kind", "target", "options"),
+    [
+        ("0", "device", "0", {}),
+        (" 2 ", "device", "2", {}),
+        ("/dev/video1", "device", "/dev/video1", {}),
+        ("device:1?width=640&height=480&fps=30", "device", "1",
+         {"width": "640", "height": "480", "fps": "30"}),
+        ("file:///data/clip%20one.mp4?loop=1", "file", "/data/clip one.mp4", {"loop": "1"}),
+        ("clips/walk.mp4", "file", "clips/walk.mp4", {}),
+        ("sim:", "sim", "", {}),
+        ("sim:config/scenarios/a.yaml?seed=4", "sim", "config/scenarios/a.yaml", {"seed": "4"}),
+    ],
+)
+def test_parse_source_forms(spec, kind, target, options):
+    parsed = parse_source(spec)
+    assert (parsed.kind, parsed.target, dict(parsed.options)) == (kind, target, options)
 
 
 def test_sim_fps_must_be_positive(scenario_file):
