@@ -1,0 +1,184 @@
+"""Record sim-rate traffic on loopback Zenoh, stop cleanly (zero loss, counted against what the
+publishers sent), SIGKILL a recorder (at most ~1 s lost), and replay into a second prefix."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+from mcap.reader import make_reader
+
+from schemas.messages import (
+    ForceSample,
+    Header,
+    IntentionEstimate,
+    Message,
+    MotionCommand,
+    RangeReadings,
+    StepLength,
+)
+from schemas.topics import ESTIMATE, FORCE, MOTION_COMMAND, RANGES, STEP_LENGTH, Topic
+from services.common.bus import Bus, Publisher, RawSample
+from services.recorder.check import check
+from services.recorder.service import RecorderSettings
+from services.recorder.service import serve as record
+from services.recorder.sink import SinkParams
+from services.replay.service import ReplaySettings, play
+from tests.helpers import running, wait_for
+
+# The sim profile's rates [Hz] (issue 6).
+RATES_HZ: dict[Topic[Any], float] = {
+    FORCE: 1200.0, STEP_LENGTH: 30.0, RANGES: 30.0, MOTION_COMMAND: 50.0, ESTIMATE: 5.0
+}
+DURATION_S = float(os.environ.get("LFR_RECORD_TEST_S", "3"))
+
+
+def _message(topic: Topic[Any], header: Header) -> Message:
+    if topic is FORCE:
+        return ForceSample(header=header, fx_n=1.0, fy_n=-2.0, fz_n=0.5, mx_nm=0.01, my_nm=0.0,
+                           mz_nm=-0.02, valid=True)
+    if topic is STEP_LENGTH:
+        return StepLength(header=header, step_length_mm=412.5, markers_found=2, valid=True)
+    if topic is RANGES:
+        return RangeReadings(header=header, sensors=())
+    if topic is MOTION_COMMAND:
+        return MotionCommand(header=header, left_wheel_mps=0.2, right_wheel_mps=0.2, lift_mps=0.0,
+                             arm_mps=0.0, outrigger="hold", behavior="move",
+                             deadline_ns=header.stamp_ns + 200_000_000, estimate_seq=None)
+    return IntentionEstimate(header=header, movement=0.5, arm=0.0, risk=0.1,
+                             movement_corrected=0.5, arm_corrected=0.0, risk_corrected=0.1,
+                             behavior="move", raw_behavior="move", stale=False,
+                             force_stamp_ns=None, step_length_stamp_ns=None,
+                             obstacle_stamp_ns=None, oldest_input_age_s=None)
+
+
+def _publish_at_sim_rates(bus: Bus, duration_s: float, stop: threading.Event | None = None):
+    """Publish every topic at its rate for ``duration_s``; returns {key: messages sent}."""
+    publishers = {topic: bus.publisher(topic) for topic in RATES_HZ}
+    sent = dict.fromkeys(RATES_HZ, 0)
+    start_s = time.monotonic()
+    while (elapsed_s := time.monotonic() - start_s) < duration_s:
+        if stop is not None and stop.is_set():
+            break
+        for topic, rate_hz in RATES_HZ.items():
+            while sent[topic] < elapsed_s * rate_hz:
+                pub = publishers[topic]
+                pub.put(_message(topic, pub.header()))
+                sent[topic] += 1
+        time.sleep(0.001)
+    return {bus.key(topic): count for topic, count in sent.items()}
+
+
+def _wait_until_recording(bus: Bus, directory: Path) -> None:
+    """Discovery takes a moment: probe until the recorder has opened its file."""
+    probe: Publisher[Any] = bus.publisher(ESTIMATE)
+
+    def probe_once() -> bool:
+        probe.put(_message(ESTIMATE, probe.header()))
+        return any(directory.glob("*"))
+
+    wait_for(probe_once)
+
+
+def _sequences(path: Path) -> dict[str, list[int]]:
+    found: dict[str, list[int]] = {}
+    with path.open("rb") as stream:
+        for _schema, channel, message in make_reader(stream).iter_messages(log_time_order=False):
+            found.setdefault(channel.topic, []).append(message.sequence)
+    return found
+
+
+def test_record_sim_rates_with_zero_loss_then_replay_into_a_second_prefix(
+    make_bus, robot_id, zenoh_settings, tmp_path: Path
+) -> None:
+    directory = tmp_path / "rec"
+    settings = RecorderSettings(robot_id=robot_id, zenoh=zenoh_settings, profile="sim",
+                                sink=SinkParams(directory=directory, label="test"))
+    with running(record, settings, make_bus("recorder")):
+        sim = make_bus("sim")
+        _wait_until_recording(sim, directory)
+        probes = ESTIMATE.key(robot_id)
+        sent = _publish_at_sim_rates(sim, DURATION_S)
+        time.sleep(0.5)  # let the last samples cross the loopback link before SIGTERM's stop
+    [path] = list(directory.glob("*.mcap"))
+    report = check(path)
+    assert report.complete
+    recorded = _sequences(path)
+    print(f"clean stop after {DURATION_S} s: sent {sum(sent.values())}, recorded "
+          f"{report.message_count} (incl. probes)")
+    for key, count in sent.items():
+        got = recorded[key]
+        if key == probes:  # the estimate publisher also sent the probes first
+            got = got[-count:]
+        assert len(got) == count, key  # zero loss, counted against the publishers
+        assert got == list(range(got[0], got[0] + count)), key  # in order, no gaps
+    metadata = dict(report.metadata)
+    assert metadata["lfr"]["profile"] == "sim"
+    assert metadata["config/recorder"]["robot_id"] == robot_id
+    schemas = {c.topic: c.schema_name for c in report.channels}
+    assert schemas[FORCE.key(robot_id)] == "ForceSample"
+
+    # Replay into a second prefix, faster than real time, and hear every message.
+    second = "t" + uuid.uuid4().hex[:10]
+    listener = make_bus("listener")
+    raw = listener.subscribe_raw(f"lfr/{second}/**")
+    typed = Bus(listener.session, second, "listener").subscribe(STEP_LENGTH)
+    replayer = make_bus("replay")
+    time.sleep(0.5)  # discovery of the listener's subscriptions
+    replay = ReplaySettings(robot_id=robot_id, zenoh=zenoh_settings, file=path, rate=4.0,
+                            target_robot_id=second)
+    total = sum(len(v) for v in recorded.values())
+    assert play(replay, replayer, threading.Event()) == total
+    heard: list[RawSample] = []
+
+    def all_heard() -> bool:
+        heard.extend(raw.poll())
+        return len(heard) >= total
+
+    wait_for(all_heard, timeout_s=10)
+    assert len(heard) == total
+    assert {s.key for s in heard} == {k.replace(robot_id, second) for k in recorded}
+    assert {s.encoding for s in heard if s.key.endswith("leader/force")} == {
+        "application/json;ForceSample"}
+    steps = typed.poll()
+    assert len(steps) == len(recorded[STEP_LENGTH.key(robot_id)]) and typed.invalid == 0
+    assert json.loads(heard[0].payload)["header"]["source"] == "sim"
+
+
+def test_a_sigkilled_recorder_loses_at_most_about_one_second(
+    make_bus, robot_id, hub_endpoint, tmp_path: Path
+) -> None:
+    directory = tmp_path / "rec"
+    env = {**os.environ, "LFR_CONFIG_DIR": str(tmp_path / "no-config"),
+           "RECORDER_ROBOT_ID": robot_id,
+           "RECORDER_ZENOH__CONNECT": json.dumps([hub_endpoint]),
+           "RECORDER_SINK__DIRECTORY": str(directory), "RECORDER_LOG_LEVEL": "WARNING"}
+    child = subprocess.Popen([sys.executable, "-m", "services.recorder"], env=env)
+    try:
+        sim = make_bus("sim")
+        _wait_until_recording(sim, directory)
+        sent = _publish_at_sim_rates(sim, DURATION_S)
+        time.sleep(0.3)  # delivered, so the loss counted below is the recorder's alone
+        child.send_signal(signal.SIGKILL)
+        child.wait(timeout=10)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    [path] = list(directory.glob("*.mcap"))
+    report = check(path)
+    assert not report.complete and report.readable
+    force = next(c for c in report.channels if c.topic == FORCE.key(robot_id))
+    sent_force = sent[FORCE.key(robot_id)]
+    lost_s = (sent_force - force.message_count) / RATES_HZ[FORCE]
+    print(f"SIGKILL after {DURATION_S} s: {sent_force - force.message_count} of {sent_force} "
+          f"force samples lost = {lost_s:.3f} s")
+    assert 0 <= lost_s <= 1.2, lost_s
+    assert force.message_count > 0
