@@ -39,6 +39,10 @@ class PortLost(DriverError):
     """The serial port could not be opened, or failed while in use."""
 
 
+class StartCancelled(DriverError):
+    """The caller asked to stop while start-up was still running."""
+
+
 class SerialPort(Protocol):
     """The part of a pyserial ``Serial`` the driver uses."""
 
@@ -82,11 +86,14 @@ class LeptrinoDriver:
         self._last_stamp_ns = 0
         self._early: list[StampedFrame] = []
 
-    def start(self, timeout_s: float = 10.0) -> tuple[lp.ProductInfo, lp.RatedValues]:
+    def start(
+        self, timeout_s: float = 10.0, cancelled: Callable[[], bool] = lambda: False
+    ) -> tuple[lp.ProductInfo, lp.RatedValues]:
         """Run the start-up sequence until streaming; product info and rated values.
 
-        Raises :class:`~services.leader_sensor.session.StartupFailed` (sensor refused) or
-        :class:`PortLost`; frames that arrive with the start ack are kept for :meth:`read`.
+        Raises :class:`~services.leader_sensor.session.StartupFailed` (sensor refused),
+        :class:`PortLost` (port failure or ``timeout_s`` passed) or :class:`StartCancelled`;
+        frames that arrive with the start ack are kept for :meth:`read`.
         """
         deadline = self._clock() + round(timeout_s * 1e9)
         self.session.begin(self._clock())
@@ -94,6 +101,8 @@ class LeptrinoDriver:
         while self.session.phase != Phase.STREAMING:
             if self._clock() > deadline:
                 raise PortLost(f"start-up not complete after {timeout_s} s")
+            if cancelled():
+                raise StartCancelled("start-up cancelled")
             self._early += self.read()
         info, rated = self.session.product_info, self.session.rated_values
         assert info is not None and rated is not None  # set before STREAMING by construction

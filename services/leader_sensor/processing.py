@@ -97,9 +97,20 @@ class Zeroer:
         """True while a new offset is being averaged."""
         return self._collecting
 
-    def request(self) -> None:
-        """Begin a new offset average; the current offset stays in use until it completes."""
+    def request(self, samples: int | None = None) -> None:
+        """Begin a new offset average (over ``samples``, default as configured).
+
+        The current offset stays in use until the new average completes.
+        """
+        if samples is not None:
+            if samples < 1:
+                raise BadParameter(f"zero samples {samples} < 1")
+            self.samples = samples
         self._sum, self._count, self._collecting = _ZERO6, 0, True
+
+    def restore(self, offset: Six) -> None:
+        """Use a previously measured offset and stop collecting (same sensor reconnected)."""
+        self.offset, self._collecting = offset, False
 
     def push(self, values: Six, status: int) -> Six | None:
         """Feed one raw reading; the zeroed reading, or ``None`` before the first offset."""

@@ -237,3 +237,21 @@ class SensorSession:
         if isinstance(reply, lp.Ack):
             return reply.cmd == lp.Command.START
         return isinstance(reply, lp.DataFrame) and reply.cmd == lp.Command.START
+
+
+@dataclass(slots=True)
+class Backoff:
+    """Exponential reconnect delay: ``initial_s``, doubling to ``max_s``; reset on success."""
+
+    initial_s: float = 0.2
+    max_s: float = 5.0
+    _next_s: float = 0.0
+
+    def next_delay(self) -> float:
+        """The delay before the next attempt [s]."""
+        self._next_s = self.initial_s if self._next_s == 0.0 else min(self.max_s, self._next_s * 2)
+        return self._next_s
+
+    def reset(self) -> None:
+        """Forget past failures (call once a connection is streaming)."""
+        self._next_s = 0.0

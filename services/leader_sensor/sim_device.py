@@ -57,6 +57,7 @@ class SimServer:
     _client: socket.socket | None = field(init=False, default=None)
     _ctl_clients: dict[socket.socket, bytearray] = field(init=False, default_factory=dict)
     _lock: threading.Lock = field(init=False, default_factory=threading.Lock)
+    _kick: bool = field(init=False, default=False)
 
     def __post_init__(self) -> None:
         self._data = _listen(self.host, self.port)
@@ -73,7 +74,7 @@ class SimServer:
         """Apply a control command from this process (thread-safe)."""
         with self._lock:
             if line.strip() == "disconnect":
-                self._drop_client()
+                self._kick = True  # done by the server thread, which owns the sockets
                 return self.device.report()
             return self.device.control(line)
 
@@ -100,6 +101,9 @@ class SimServer:
         for sock in ready:
             self._on_readable(sock)
         with self._lock:
+            if self._kick:
+                self._kick = False
+                self._drop_client()
             if self._client is not None:
                 self._send(self.device.stream(time.monotonic_ns()))
 
@@ -111,8 +115,9 @@ class SimServer:
             self._ctl_clients[conn] = bytearray()
         elif sock is self._client:
             self._on_client_bytes()
-        else:
+        elif sock in self._ctl_clients:
             self._on_control_bytes(sock)
+        # else: a client replaced earlier in this tick; nothing to read from it.
 
     def _accept_client(self) -> None:
         conn, peer = self._data.accept()
@@ -136,7 +141,10 @@ class SimServer:
 
     def _on_control_bytes(self, sock: socket.socket) -> None:
         buf = self._ctl_clients[sock]
-        data = sock.recv(4096)
+        try:
+            data = sock.recv(4096)
+        except OSError:
+            data = b""
         if not data:
             del self._ctl_clients[sock]
             sock.close()

@@ -48,6 +48,14 @@ def test_rezero_keeps_old_offset_until_new_one_is_complete() -> None:
     assert z.push(six(5.0), 0) == pytest.approx(six(4.0))  # still the old offset
     assert z.push(six(5.0), 0) == pytest.approx(six(0.0))  # new offset 5 in effect
     assert z.offset == pytest.approx(six(5.0))
+    z.request(samples=3)
+    for _ in range(2):
+        z.push(six(8.0), 0)
+    assert z.offset == pytest.approx(six(5.0))
+    z.push(six(8.0), 0)
+    assert z.offset == pytest.approx(six(8.0))
+    with pytest.raises(BadParameter):
+        z.request(samples=0)
 
 
 def _samples(n: int, status_at: int | None = None) -> list[Sample]:
@@ -94,3 +102,10 @@ def test_pipeline_zeroes_then_decimates() -> None:
     # Offset 10 after two samples; zeroed stream 0(seq1),1,3,0,0 → windows (0,1),(3,0) → 0.5,1.5
     assert [o.seq for o in outs] == [2, 4]
     assert [o.values for o in outs] == [pytest.approx(six(0.5)), pytest.approx(six(1.5))]
+
+
+def test_restored_offset_applies_at_once() -> None:
+    z = Zeroer(samples=100)
+    z.restore(six(2.0))
+    assert not z.collecting
+    assert z.push(six(3.0), 0) == pytest.approx(six(1.0))

@@ -1,0 +1,3 @@
+from services.leader_sensor.service import main
+
+main()
