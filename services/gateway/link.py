@@ -37,8 +37,8 @@ class LinkError(Exception):
     """Base of this module's errors."""
 
 
-class ParamsError(LinkError):
-    """Inconsistent timing parameters."""
+class ParamsError(LinkError, ValueError):
+    """Inconsistent timing parameters (a ValueError, so settings validation reports it)."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,18 @@
+# gateway: bus <-> follower serial link (docs/protocol.md). Hardware default; the sim profile
+# overrides port_url with socket://sim_follower:<port> (GATEWAY_PORT_URL).
+port_url: /dev/ttyACM0
+baudrate: 115200
+write_timeout_s: 0.5
+poll_s: 0.002
+status_period_s: 1.0
+link:
+  stale_after_s: 0.1
+  stop_repeat_s: 0.1
+  ready_timeout_s: 3.0
+  telemetry_timeout_s: 0.5
+  backoff_initial_s: 0.5
+  backoff_max_s: 8.0
+obstacle:
+  window_s: 0.25
+  max_gap_s: 0.5
+  max_samples: 32
