@@ -1,0 +1,1 @@
+"""The Zenoh router every lfr service connects to (``python -m services.router``)."""
