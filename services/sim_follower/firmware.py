@@ -83,6 +83,7 @@ class Firmware:
             raise FirmwareError(f"telemetry_hz={telemetry_hz!r} must be positive")
         self.telemetry_hz = telemetry_hz
         self.boot_ns = 0
+        self.commands_received = 0  # valid MOTION_COMMANDs over every boot (for ground truth)
         self._reset(0)
 
     def _reset(self, now_ns: int) -> None:
@@ -128,6 +129,7 @@ class Firmware:
     def _on_motion(self, frame: MotionFrame, seq: int, now_ns: int) -> None:
         self.last_command_ns = now_ns
         self.last_command_seq = seq
+        self.commands_received += 1
         if frame.flags & CommandFlags.EMERGENCY_STOP:
             self._stop()
             return

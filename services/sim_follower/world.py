@@ -319,3 +319,38 @@ def contacts(
 def new_collisions(previous: frozenset[str], current: frozenset[str]) -> int:
     """How many contacts began since the previous check (one per obstacle)."""
     return len(current - previous)
+
+
+def _point_footprint_distance(pose: Pose2D, fp: Footprint, x: float, y: float) -> float:
+    lx, ly = _to_local(pose, x, y)
+    dx = max(abs(lx) - fp.depth_m / 2.0, 0.0)
+    dy = max(abs(ly) - fp.width_m / 2.0, 0.0)
+    return math.hypot(dx, dy)
+
+
+def _point_segment_distance(p: Point, seg: Segment) -> float:
+    ex, ey = seg.x1_m - seg.x0_m, seg.y1_m - seg.y0_m
+    length2 = ex * ex + ey * ey
+    u = 0.0 if length2 < _EPS else ((p[0] - seg.x0_m) * ex + (p[1] - seg.y0_m) * ey) / length2
+    u = min(max(u, 0.0), 1.0)
+    return math.hypot(p[0] - (seg.x0_m + u * ex), p[1] - (seg.y0_m + u * ey))
+
+
+def segment_clearance(pose: Pose2D, fp: Footprint, seg: Segment) -> float:
+    """Shortest distance [m] between the footprint rectangle and ``seg`` (0 when touching)."""
+    if touches_segment(pose, fp, seg):
+        return 0.0
+    ends = (_point_footprint_distance(pose, fp, seg.x0_m, seg.y0_m),
+            _point_footprint_distance(pose, fp, seg.x1_m, seg.y1_m))
+    corners = tuple(_point_segment_distance(c, seg) for c in footprint_corners(pose, fp))
+    return min(*ends, *corners)
+
+
+def clearance(
+    pose: Pose2D, fp: Footprint, segments: tuple[Segment, ...], discs: tuple[Disc, ...]
+) -> float | None:
+    """Distance [m] from the footprint to the nearest obstacle, None in an empty world."""
+    gaps = [segment_clearance(pose, fp, s) for s in segments]
+    gaps += [max(0.0, _point_footprint_distance(pose, fp, d.x_m, d.y_m) - d.radius_m)
+             for d in discs]
+    return min(gaps) if gaps else None

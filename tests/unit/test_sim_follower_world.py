@@ -21,6 +21,7 @@ from services.sim_follower.world import (
     Segment,
     SensorParams,
     cast_ray,
+    clearance,
     cone_distance,
     contacts,
     discs_at,
@@ -195,3 +196,14 @@ def test_segment_contact_matches_corner_extent(
         assert touches_segment(pose, FP, Segment(wall_x, -10, wall_x, 10, "w"))
     elif wall_x < min(xs) - margin or wall_x > max(xs) + margin:
         assert not touches_segment(pose, FP, Segment(wall_x, -10, wall_x, 10, "w"))
+
+
+def test_clearance_to_walls_and_discs() -> None:
+    pose = Pose2D(0, 0, 0)
+    assert clearance(pose, FP, (), ()) is None
+    assert clearance(pose, FP, (wall_at_x(1.125),), ()) == pytest.approx(1.0)
+    assert clearance(pose, FP, (wall_at_x(0.1),), ()) == 0.0
+    assert clearance(pose, FP, (), (Disc(0.0, 1.1, 0.5, "m"),)) == pytest.approx(0.5)
+    # A segment end nearest a corner: from (0.125, 0.1) to (0.425, 0.5) is 0.5 m.
+    stub = Segment(0.425, 0.5, 3.0, 0.5 + 3.0, "wall:0")
+    assert clearance(pose, FP, (stub,), ()) == pytest.approx(0.5)

@@ -1,0 +1,3 @@
+from services.sim_follower.service import main
+
+main()

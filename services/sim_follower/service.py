@@ -1,0 +1,217 @@
+"""sim_follower: the follower robot in software, behind the serial protocol on a TCP port.
+
+Serves docs/protocol.md on ``tcp://host:port`` (the gateway opens it as the pyserial URL
+``socket://host:port``). One client at a time; every new connection is a Mega reset (what a
+port open does): firmware state cleared, motors stopped, READY sent; a newer connection
+replaces an older one. The world (services/sim_follower/simulator.py) steps at ``step_hz``
+on the monotonic clock whether or not a client is connected, so with no host the watchdog
+simply keeps the motors stopped.
+
+Subscribes: nothing (commands arrive over TCP).
+Publishes:  sim/truth (SimTruth) at ``truth_hz``: pose, wheel speeds, lift/arm, outriggers,
+            watchdog, collisions, clearance, obstacles.
+Config:     config/sim_follower.yaml (``scenario`` relative to the config dir: its ``world``
+            and ``loop``; ``host``, ``port``, ``step_hz``, ``truth_hz``, ``seed``, ``sim``).
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import threading
+import time
+
+import numpy as np
+from pydantic import Field
+
+from schemas.messages import ObstaclePose, SimTruth
+from schemas.topics import SIM_TRUTH
+from services.common.bus import Bus, Publisher
+from services.common.clock import now_ns
+from services.common.runner import DeviceUnavailable, main_for
+from services.common.settings import ConfigError, ServiceSettings, resolve_config_file
+from services.scenario import Scenario, ScenarioError, World, load_scenario
+from services.sim_follower.simulator import SimParams, Simulator, Truth
+from services.sim_follower.world import clearance, discs_at
+
+NAME = "sim_follower"
+SUBSCRIBES = ()
+PUBLISHES = (SIM_TRUTH,)
+MAX_OBSTACLES = 64  # SimTruth.obstacles bound
+
+log = logging.getLogger("lfr.sim_follower")
+
+
+class SimFollowerSettings(ServiceSettings):
+    scenario: str = Field(
+        default="scenarios/sim_default.yaml",
+        description="Scenario YAML (its world and loop), relative to the config dir",
+    )
+    host: str = Field(default="127.0.0.1", description="Listen address (0.0.0.0 under compose)")
+    port: int = Field(default=5770, ge=0, le=65535, description="TCP port of the serial link")
+    step_hz: float = Field(default=100.0, gt=0, le=2000, description="World step rate [Hz]")
+    truth_hz: float = Field(default=20.0, gt=0, le=1000, description="sim/truth rate [Hz]")
+    seed: int = Field(default=0, ge=0, description="Sensor noise seed")
+    sim: SimParams = Field(default_factory=SimParams, description="Robot and sensor models")
+
+
+class Link:
+    """A listening socket and at most one client, all non-blocking."""
+
+    def __init__(self, host: str, port: int) -> None:
+        try:
+            self.listener = socket.create_server((host, port), reuse_port=False)
+        except OSError as exc:
+            raise DeviceUnavailable(f"cannot listen on {host}:{port}: {exc}") from exc
+        self.listener.setblocking(False)
+        self.client: socket.socket | None = None
+        self.tx_dropped = 0
+        self.connections = 0
+
+    @property
+    def port(self) -> int:
+        return int(self.listener.getsockname()[1])
+
+    def accept(self) -> bool:
+        """Take a waiting connection (replacing the current one); True if there was one."""
+        try:
+            conn, peer = self.listener.accept()
+        except BlockingIOError:
+            return False
+        self.drop()
+        conn.setblocking(False)
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.client = conn
+        self.connections += 1
+        log.info("host connected from %s:%s (connection %d)", *peer[:2], self.connections)
+        return True
+
+    def read(self) -> bytes:
+        """Everything the client sent since the last read; a closed client is dropped."""
+        if self.client is None:
+            return b""
+        chunks = []
+        while True:
+            try:
+                data = self.client.recv(4096)
+            except BlockingIOError:
+                break
+            except OSError:
+                data = b""
+            if not data:
+                log.info("host disconnected")
+                self.drop()
+                break
+            chunks.append(data)
+        return b"".join(chunks)
+
+    def write(self, data: bytes) -> None:
+        """Send or drop: a host that does not read loses frames, like a full UART buffer."""
+        if self.client is None or not data:
+            return
+        try:
+            sent = self.client.send(data)
+        except BlockingIOError:
+            sent = 0
+        except OSError:
+            self.drop()
+            return
+        if sent < len(data):
+            self.tx_dropped += 1
+
+    def drop(self) -> None:
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+
+    def close(self) -> None:
+        self.drop()
+        self.listener.close()
+
+
+def _obstacles(world: World, t_s: float) -> tuple[ObstaclePose, ...]:
+    out = [ObstaclePose(kind="wall", x_m=(w.x0_m + w.x1_m) / 2, y_m=(w.y0_m + w.y1_m) / 2,
+                        radius_m=((w.x1_m - w.x0_m) ** 2 + (w.y1_m - w.y0_m) ** 2) ** 0.5 / 2)
+           for w in world.walls]
+    out += [ObstaclePose(kind="box", x_m=b.x_m, y_m=b.y_m,
+                         radius_m=((b.width_m / 2) ** 2 + (b.depth_m / 2) ** 2) ** 0.5)
+            for b in world.boxes]
+    out += [ObstaclePose(kind="mover", x_m=d.x_m, y_m=d.y_m, radius_m=d.radius_m)
+            for d in discs_at(world, t_s)]
+    return tuple(out[:MAX_OBSTACLES])
+
+
+def truth_message(sim: Simulator, truth: Truth, pub: Publisher[SimTruth], mono_ns: int
+                  ) -> SimTruth:
+    """Ground truth on the wire; stamped with the wall clock, ages from the sim clock."""
+    r = truth.robot
+    last = sim.firmware.last_command_ns
+    gap = clearance(r.pose, sim.params.robot.footprint, sim.segments,
+                    discs_at(sim.world, truth.world_t_s))
+    return SimTruth(
+        header=pub.header(),
+        x_m=r.pose.x_m, y_m=r.pose.y_m, heading_rad=r.pose.heading_rad,
+        left_wheel_mps=r.left_mps, right_wheel_mps=r.right_mps,
+        lift_position_m=r.lift_m, arm_position_m=r.arm_m,
+        outriggers_deployed=r.outrigger == "deployed",
+        watchdog_tripped=truth.watchdog_tripped,
+        collisions=truth.collision_count,
+        in_collision=bool(truth.contacts),
+        nearest_obstacle_m=gap,
+        last_command_age_s=None if last is None else max(0, mono_ns - last) / 1e9,
+        commands_received=sim.firmware.commands_received,
+        obstacles=_obstacles(sim.world, truth.world_t_s),
+    )  # fmt: skip
+
+
+def load_world(settings: SimFollowerSettings) -> Scenario:
+    try:
+        return load_scenario(resolve_config_file(settings.scenario))
+    except ScenarioError as exc:
+        raise ConfigError(str(exc)) from exc
+
+
+def make_simulator(settings: SimFollowerSettings, scenario: Scenario, start_ns: int
+                   ) -> Simulator:
+    world = scenario.world if scenario.world is not None else World()
+    period = scenario.duration_s if scenario.loop else None
+    rng = np.random.default_rng(settings.seed)
+    return Simulator(world, settings.sim, rng, start_ns=start_ns, period_s=period)
+
+
+def serve(settings: SimFollowerSettings, bus: Bus, stop: threading.Event) -> None:
+    scenario = load_world(settings)
+    sim = make_simulator(settings, scenario, time.monotonic_ns())
+    link = Link(settings.host, settings.port)
+    log.info("follower simulator on tcp://%s:%d, scenario %s", settings.host, link.port,
+             scenario.name)
+    pub = bus.publisher(SIM_TRUTH)
+    step_ns = round(1e9 / settings.step_hz)
+    truth_every = max(1, round(settings.step_hz / settings.truth_hz))
+    try:
+        _loop(sim, link, pub, stop, step_ns, truth_every)
+    finally:
+        link.close()
+
+
+def _loop(sim: Simulator, link: Link, pub: Publisher[SimTruth], stop: threading.Event,
+          step_ns: int, truth_every: int) -> None:
+    next_ns = time.monotonic_ns()
+    ticks = 0
+    while not stop.is_set():
+        mono = time.monotonic_ns()
+        if link.accept():
+            link.write(b"\x00" + sim.connect(mono))  # a lone delimiter flushes line noise
+        link.write(sim.advance(link.read(), mono))
+        if ticks % truth_every == 0:
+            pub.put(truth_message(sim, sim.truth(now_ns()), pub, mono))
+        ticks += 1
+        # Fixed rate on the monotonic clock; after a stall, continue from now.
+        next_ns = max(next_ns + step_ns, time.monotonic_ns())
+        stop.wait(max(0, next_ns - time.monotonic_ns()) / 1e9)
+
+
+main = main_for(NAME, SimFollowerSettings, serve)
+
+if __name__ == "__main__":
+    main()
