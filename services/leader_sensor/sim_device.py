@@ -26,13 +26,12 @@ import socket
 import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
-from pydantic import Field, field_validator
+from pydantic import Field
 
 from services.common.bus import Bus
-from services.common.runner import main_for
-from services.common.settings import ServiceSettings
+from services.common.runner import DeviceUnavailable, main_for
+from services.common.settings import ConfigError, ServiceSettings, resolve_config_file
 from services.leader_sensor.sim_sensor import ControlError, SimSensor, SimSensorParams
 from services.scenario import ScenarioError, load_scenario
 
@@ -202,27 +201,28 @@ def control_command(host: str, port: int, line: str, timeout_s: float = 2.0) -> 
 class SimLeptrinoSettings(ServiceSettings):
     """Where the simulated sensor listens and what it plays."""
 
-    scenario: Path = Field(description="Scenario YAML played as the operator's grip force")
+    scenario: str = Field(
+        default="scenarios/sim_default.yaml",
+        description="Scenario YAML played as the grip force; relative to the config dir",
+    )
     host: str = Field(default="127.0.0.1", description="Listen address (0.0.0.0 under compose)")
     port: int = Field(default=5760, ge=0, le=65535, description="Data (serial) port")
     control_port: int = Field(default=5761, ge=0, le=65535, description="Fault-control port")
     device: SimSensorParams = Field(default_factory=SimSensorParams, description="Device model")
 
-    @field_validator("scenario")
-    @classmethod
-    def _scenario_loads(cls, path: Path) -> Path:
-        try:
-            load_scenario(path)
-        except ScenarioError as exc:
-            raise ValueError(str(exc)) from exc
-        return path
-
 
 def serve(settings: SimLeptrinoSettings, bus: Bus, stop: threading.Event) -> None:
     """Serve the simulated sensor until ``stop``; the bus is only used for liveliness."""
     del bus
-    device = SimSensor(load_scenario(settings.scenario), settings.device)
-    server = SimServer(device, settings.host, settings.port, settings.control_port)
+    try:
+        scenario = load_scenario(resolve_config_file(settings.scenario))
+    except ScenarioError as exc:
+        raise ConfigError(str(exc)) from exc
+    try:
+        server = SimServer(SimSensor(scenario, settings.device), settings.host, settings.port,
+                           settings.control_port)  # fmt: skip
+    except OSError as exc:
+        raise DeviceUnavailable(f"cannot listen on {settings.host}: {exc}") from exc
     log.info("serving %s, control port %d", server.url, server.control_port)
     server.serve(stop)
 
