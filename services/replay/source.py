@@ -20,14 +20,19 @@ The source reads an indexed file: a crashed one (no summary) is refused with a p
 
 from __future__ import annotations
 
+import itertools
 import re
+import struct
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import IO
+from typing import IO, NamedTuple
 
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.records import Chunk, ChunkIndex, Message
+from mcap.stream_reader import breakup_chunk
 from mcap.summary import Summary
 
 _ROBOT_KEY = re.compile(r"^lfr/[^/]+/")
@@ -120,9 +125,8 @@ class Window:
         return self.end_ns - self.start_ns
 
 
-@dataclass(frozen=True)
-class RecordedMessage:
-    """One message to republish, with its key already re-keyed."""
+class RecordedMessage(NamedTuple):
+    """One message to republish, with its key already re-keyed (a tuple: millions per hour)."""
 
     key: str
     payload: bytes
@@ -158,23 +162,78 @@ def window(stream: IO[bytes], selection: Selection) -> Window:
 
 def iter_recording(stream: IO[bytes], selection: Selection) -> Iterator[RecordedMessage]:
     """The selected messages of the recording on ``stream``, in log-time order."""
+    summary = _summary(stream)
     span = window(stream, selection)
-    reader = make_reader(stream)
-    messages = reader.iter_messages(
-        log_time_order=True, starting_at=span.start_ns, ending_before=span.end_ns
-    )
-    for schema, channel, message in messages:
-        if not selection.wants(channel.topic):
+    keys = {
+        channel_id: rewrite_robot(channel.topic, selection.robot_id)
+        for channel_id, channel in summary.channels.items()
+        if selection.wants(channel.topic)
+    }
+    schema_names = {
+        channel_id: _schema_name(summary, channel.schema_id)
+        for channel_id, channel in summary.channels.items()
+    }
+    for message in _messages_in_log_order(stream, summary, span):
+        key = keys.get(message.channel_id)
+        if key is None:
             continue
         yield RecordedMessage(
-            key=rewrite_robot(channel.topic, selection.robot_id),
-            payload=message.data,
-            schema_name="" if schema is None else schema.name,
-            log_time_ns=message.log_time,
-            publish_time_ns=message.publish_time,
-            sequence=message.sequence,
-            offset_ns=message.log_time - span.start_ns,
+            key,
+            message.data,
+            schema_names[message.channel_id],
+            message.log_time,
+            message.publish_time,
+            message.sequence,
+            message.log_time - span.start_ns,
         )
+
+
+def _schema_name(summary: Summary, schema_id: int) -> str:
+    schema = summary.schemas.get(schema_id)
+    return "" if schema is None else schema.name
+
+
+def _messages_in_log_order(stream: IO[bytes], summary: Summary, span: Window) -> Iterator[Message]:
+    """Messages in ``span``, in log-time order (ties in file order).
+
+    The recorder writes chunks whose log-time ranges follow one another, so sorting each chunk
+    on its own gives the global order; that is several times faster than the library's
+    merge of every message through a Python-level heap. Overlapping chunks (another writer)
+    fall back to that merge.
+    """
+    chunks = sorted(
+        (c for c in summary.chunk_indexes
+         if c.message_end_time >= span.start_ns and c.message_start_time < span.end_ns),
+        key=lambda c: (c.message_start_time, c.chunk_start_offset),
+    )
+    if any(b.message_start_time < a.message_end_time for a, b in itertools.pairwise(chunks)):
+        reader = make_reader(stream)
+        for _schema, _channel, message in reader.iter_messages(
+            log_time_order=True, starting_at=span.start_ns, ending_before=span.end_ns
+        ):
+            yield message
+        return
+    for index in chunks:
+        yield from _chunk_in_log_order(stream, index, span)
+
+
+def _chunk_in_log_order(stream: IO[bytes], index: ChunkIndex, span: Window) -> list[Message]:
+    # Skip the chunk record's opcode (1 B) and length (8 B), as mcap's SeekingReader does.
+    stream.seek(index.chunk_start_offset + 1 + 8)
+    try:
+        records = breakup_chunk(Chunk.read(ReadDataStream(stream)))
+    except (McapError, ValueError, struct.error) as error:
+        raise NotIndexedError(f"chunk at byte {index.chunk_start_offset}: {error}") from error
+    messages = [
+        r for r in records
+        if isinstance(r, Message) and span.start_ns <= r.log_time < span.end_ns
+    ]
+    messages.sort(key=_log_time)  # stable: equal times stay in file order
+    return messages
+
+
+def _log_time(message: Message) -> int:
+    return message.log_time
 
 
 @dataclass(frozen=True)
@@ -195,8 +254,7 @@ class Pacing:
         return round((iteration * period_ns + offset_ns) / self.rate)
 
 
-@dataclass(frozen=True)
-class Scheduled:
+class Scheduled(NamedTuple):
     """A message with the wall-clock offset it is due at and its loop iteration."""
 
     due_ns: int
@@ -219,8 +277,8 @@ def schedule(
         empty = True
         for message in open_messages():
             empty = False
-            yield Scheduled(pacing.due_ns(message.offset_ns, iteration, period_ns), iteration,
-                            message)
+            due_ns = pacing.due_ns(message.offset_ns, iteration, period_ns)
+            yield Scheduled(due_ns, iteration, message)
         if empty or not pacing.loop:
             return
         iteration += 1

@@ -118,6 +118,9 @@ def test_record_sim_rates_with_zero_loss_then_replay_into_a_second_prefix(
         got = recorded[key]
         if key == probes:  # the estimate publisher also sent the probes first
             got = got[-count:]
+        missing = sorted(set(range(got[0], got[0] + count)) - set(got))
+        if missing:
+            print(f"{key}: missing seqs {missing[:20]}")
         assert len(got) == count, key  # zero loss, counted against the publishers
         assert got == list(range(got[0], got[0] + count)), key  # in order, no gaps
     metadata = dict(report.metadata)

@@ -9,6 +9,8 @@ import pytest
 import zenoh
 from hypothesis import given
 from hypothesis import strategies as st
+from mcap.reader import make_reader
+from mcap.writer import Writer
 
 from services.recorder.sink import McapSink, SchemaSpec, SinkParams
 from services.replay.source import (
@@ -119,6 +121,33 @@ def test_an_unindexed_recording_is_refused(tmp_path: Path) -> None:
     cut.write_bytes(data[: len(data) // 2])
     with cut.open("rb") as stream, pytest.raises(NotIndexedError):
         list(iter_recording(stream, Selection()))
+
+
+def _library_order(path: Path) -> list[tuple[str, int, bytes]]:
+    with path.open("rb") as stream:
+        return [(c.topic, m.log_time, m.data)
+                for _s, c, m in make_reader(stream).iter_messages(log_time_order=True)]
+
+
+def test_order_matches_the_mcap_reader_on_sink_files_and_on_overlapping_chunks(
+    tmp_path: Path,
+) -> None:
+    path = _recording(tmp_path)
+    ours = [(m.key, m.log_time_ns, m.payload) for m in _read(path, Selection())]
+    assert ours == _library_order(path)
+    # A writer whose chunks overlap in log time (two interleaved clocks): the merge fallback.
+    overlapping = tmp_path / "overlap.mcap"
+    with overlapping.open("wb") as stream:
+        writer = Writer(stream, chunk_size=200)
+        writer.start()
+        channel = writer.register_channel("lfr/r1/k", "json", 0)
+        for i in range(300):
+            t_ns = T0_NS + (i % 2) * 7_000_000 + (i // 2) * 1_000_000  # two streams, 7 ms apart
+            writer.add_message(channel, log_time=t_ns, data=b'{"i": %d}' % i, publish_time=t_ns)
+        writer.finish()  # type: ignore[no-untyped-call]
+    ours = [(m.key, m.log_time_ns, m.payload) for m in _read(overlapping, Selection())]
+    assert ours == _library_order(overlapping)
+    assert [t for _k, t, _p in ours] == sorted(t for _k, t, _p in ours)
 
 
 def _message(offset_ns: int) -> RecordedMessage:
