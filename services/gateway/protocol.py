@@ -22,7 +22,6 @@ completed by ``data`` and counts each rejected chunk by reason. ``feed`` never r
 from __future__ import annotations
 
 import binascii
-import math
 import struct
 from collections import Counter
 from collections.abc import Callable
@@ -221,13 +220,25 @@ _VALID_FAULTS = (1 << 9) - 1
 _MAX_OUTRIGGER = max(Outrigger)
 _MAX_OUTRIGGER_STATE = max(OutriggerState)
 _MAX_STOP_REASON = max(StopReason)
+# lookup tables: constructing an IntEnum/IntFlag per field costs more than the whole unpack
+_OUTRIGGERS = tuple(Outrigger)
+_OUTRIGGER_STATES = tuple(OutriggerState)
+_OUTRIGGER_VALUES = frozenset(int(o) for o in Outrigger)
+_OUTRIGGER_STATE_VALUES = frozenset(int(o) for o in OutriggerState)
+_FLAGS = tuple(CommandFlags(i) for i in range(_VALID_FLAGS + 1))
+_FAULTS = tuple(Fault(i) for i in range(_VALID_FAULTS + 1))
+_KINDS = {int(k): k for k in FrameType}
 
 
 # --- COBS -----------------------------------------------------------------------------
 
+_CODE = tuple(bytes([i]) for i in range(256))
+
 
 def cobs_encode(data: bytes) -> bytes:
     """COBS-encode ``data`` (no delimiter added). Output has no zero byte."""
+    if len(data) < 254:  # every frame of ours: no block can reach the 254-byte limit
+        return b"".join([_CODE[len(c) + 1] + c for c in data.split(b"\x00")])
     out = bytearray()
     chunks = data.split(b"\x00")
     last = len(chunks) - 1
@@ -243,24 +254,28 @@ def cobs_encode(data: bytes) -> bytes:
     return bytes(out)
 
 
-def cobs_decode(data: bytes) -> bytes:
-    """Decode one COBS block sequence (no delimiter). Raises CobsError if malformed."""
-    out = bytearray()
+def _cobs_unstuff(data: bytes) -> bytes:
+    """COBS-decode ``data`` known to hold no zero byte (a chunk split at delimiters)."""
+    parts = []
     i = 0
     n = len(data)
     while i < n:
         code = data[i]
         end = i + code
-        if code == 0 or end > n:
+        if end > n:
             raise CobsError(f"code {code} at {i} overruns {n} bytes")
-        block = data[i + 1 : end]
-        if 0 in block:
-            raise CobsError("zero byte inside a COBS block")
-        out += block
+        parts.append(data[i + 1 : end])
         i = end
         if code != 0xFF and i < n:
-            out.append(0)
-    return bytes(out)
+            parts.append(b"\x00")
+    return b"".join(parts)
+
+
+def cobs_decode(data: bytes) -> bytes:
+    """Decode one COBS block sequence (no delimiter). Raises CobsError if malformed."""
+    if 0 in data:
+        raise CobsError("zero byte inside COBS data")
+    return _cobs_unstuff(data)
 
 
 # --- sequence numbers -----------------------------------------------------------------
@@ -278,11 +293,8 @@ def seq_delta(new: int, old: int) -> int:
 
 
 # --- encoding -------------------------------------------------------------------------
-
-
-def _check_float(value: float, bound: float, name: str) -> None:
-    if not math.isfinite(value) or abs(value) > bound:
-        raise EncodeError(f"{name}={value!r} not finite within ±{bound}")
+# Integer ranges are enforced by struct itself (struct.error becomes EncodeError); floats by
+# one chained comparison each, which is False for NaN and for ±inf as well as out of bounds.
 
 
 def _enum_value(kind: type[_E], value: int, name: str) -> _E:
@@ -298,34 +310,36 @@ def _check_int(value: int, hi: int, name: str) -> None:
 
 
 def _motion_payload(f: MotionFrame) -> bytes:
-    speeds = (f.left_wheel_mm_s, f.right_wheel_mm_s, f.lift_mm_s, f.arm_mm_s)
-    for name, v in zip(("left", "right", "lift", "arm"), speeds, strict=True):
-        _check_float(v, MAX_SPEED_MM_S, name)
-    if int(f.flags) & ~_VALID_FLAGS:
-        raise EncodeError(f"reserved flag bits set: {int(f.flags):#x}")
-    return _MOTION.pack(*speeds, _enum_value(Outrigger, f.outrigger, "outrigger"), int(f.flags))
+    b = MAX_SPEED_MM_S
+    left, right, lift, arm = f.left_wheel_mm_s, f.right_wheel_mm_s, f.lift_mm_s, f.arm_mm_s
+    if not (-b <= left <= b and -b <= right <= b and -b <= lift <= b and -b <= arm <= b):
+        raise EncodeError(f"speeds {left, right, lift, arm} not finite within ±{b} mm/s")
+    flags = int(f.flags)
+    if flags & ~_VALID_FLAGS:
+        raise EncodeError(f"reserved flag bits set: {flags:#x}")
+    if f.outrigger not in _OUTRIGGER_VALUES:
+        raise EncodeError(f"outrigger={f.outrigger!r} is not an Outrigger")
+    return _MOTION.pack(left, right, lift, arm, f.outrigger, flags)
 
 
 def _telemetry_payload(f: TelemetryFrame) -> bytes:
     if len(f.ranges_mm) != 4 or len(f.range_status) != 4:
         raise EncodeError("telemetry needs exactly four ranges and four statuses")
-    for r in f.ranges_mm:
-        _check_int(r, 0xFFFF, "range_mm")
-    for s in f.range_status:
-        _check_int(s, 0xFF, "range_status")
-    _check_float(f.left_wheel_mm_s, MAX_SPEED_MM_S, "left_wheel_mm_s")
-    _check_float(f.right_wheel_mm_s, MAX_SPEED_MM_S, "right_wheel_mm_s")
-    _check_float(f.lift_position_mm, MAX_POSITION_MM, "lift_position_mm")
-    _check_float(f.arm_position_mm, MAX_POSITION_MM, "arm_position_mm")
-    _check_int(int(f.faults), _VALID_FAULTS, "faults")
-    _check_int(f.uptime_ms, 0xFFFF_FFFF, "uptime_ms")
-    _check_int(f.last_command_seq, 0xFFFF, "last_command_seq")
-    return _TELEMETRY.pack(
-        *f.ranges_mm, *f.range_status, f.left_wheel_mm_s, f.right_wheel_mm_s,
-        f.lift_position_mm, f.arm_position_mm,
-        _enum_value(OutriggerState, f.outrigger, "outrigger"), int(f.faults),
-        f.uptime_ms, f.last_command_seq,
-    )  # fmt: skip
+    v, x = MAX_SPEED_MM_S, MAX_POSITION_MM
+    if not (-v <= f.left_wheel_mm_s <= v and -v <= f.right_wheel_mm_s <= v
+            and -x <= f.lift_position_mm <= x and -x <= f.arm_position_mm <= x):  # fmt: skip
+        raise EncodeError(f"telemetry float out of range or not finite: {f}")
+    faults = int(f.faults)
+    if faults & ~_VALID_FAULTS or f.outrigger not in _OUTRIGGER_STATE_VALUES:
+        raise EncodeError(f"faults={faults:#x} outrigger={f.outrigger!r}")
+    try:
+        return _TELEMETRY.pack(
+            *f.ranges_mm, *f.range_status, f.left_wheel_mm_s, f.right_wheel_mm_s,
+            f.lift_position_mm, f.arm_position_mm, f.outrigger, faults, f.uptime_ms,
+            f.last_command_seq,
+        )  # fmt: skip
+    except struct.error as exc:
+        raise EncodeError(f"telemetry integer out of range: {exc}") from None
 
 
 def _payload(frame: Frame) -> tuple[FrameType, bytes]:
@@ -357,8 +371,10 @@ def encode(frame: Frame, seq: int) -> bytes:
 # --- decoding -------------------------------------------------------------------------
 
 
-def _finite(*values: float) -> None:
-    if not all(math.isfinite(v) for v in values):
+def _finite(a: float, b: float, c: float, d: float) -> None:
+    # NaN or ±inf in any term makes the sum NaN or ±inf, and that times 0 is NaN (!= 0);
+    # four binary32 values cannot overflow a double, so finite inputs always give 0.0.
+    if (a + b + c + d) * 0.0 != 0.0:
         raise FieldError("non-finite float")
 
 
@@ -367,18 +383,18 @@ def _decode_motion(p: bytes) -> MotionFrame:
     _finite(left, right, lift, arm)
     if outrigger > _MAX_OUTRIGGER or flags & ~_VALID_FLAGS:
         raise FieldError(f"outrigger={outrigger} flags={flags:#x}")
-    return MotionFrame(left, right, lift, arm, Outrigger(outrigger), CommandFlags(flags))
+    return MotionFrame(left, right, lift, arm, _OUTRIGGERS[outrigger], _FLAGS[flags])
 
 
 def _decode_telemetry(p: bytes) -> TelemetryFrame:
     v = _TELEMETRY.unpack(p)
-    _finite(*v[8:12])
+    _finite(v[8], v[9], v[10], v[11])
     outrigger, faults = v[12], v[13]
     if outrigger > _MAX_OUTRIGGER_STATE or faults & ~_VALID_FAULTS:
         raise FieldError(f"outrigger={outrigger} faults={faults:#x}")
     return TelemetryFrame(
         (v[0], v[1], v[2], v[3]), (v[4], v[5], v[6], v[7]), v[8], v[9], v[10], v[11],
-        OutriggerState(outrigger), Fault(faults), v[14], v[15],
+        _OUTRIGGER_STATES[outrigger], _FAULTS[faults], v[14], v[15],
     )  # fmt: skip
 
 
@@ -409,10 +425,9 @@ def decode_body(body: bytes) -> Decoded:
     if binascii.crc_hqx(data, 0xFFFF) != crc:
         raise CrcError(f"crc {crc:#06x} does not match")
     ftype, seq = _HEADER.unpack_from(data)
-    try:
-        kind = FrameType(ftype)
-    except ValueError:
-        raise UnknownTypeError(f"type {ftype:#04x}") from None
+    kind = _KINDS.get(ftype)
+    if kind is None:
+        raise UnknownTypeError(f"type {ftype:#04x}")
     payload = data[_HEADER.size :]
     if len(payload) != _PAYLOAD_LEN[kind]:
         raise LengthError(f"{kind.name} payload is {len(payload)} bytes")
@@ -481,7 +496,7 @@ class Decoder:
             self.rejected[RejectReason.OVERFLOW] += 1
             return
         try:
-            out.append(decode_body(cobs_decode(chunk)))
+            out.append(decode_body(_cobs_unstuff(chunk)))
         except ProtocolError as exc:
             self.rejected[exc.reason] += 1
             return
