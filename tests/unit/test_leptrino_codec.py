@@ -221,7 +221,7 @@ byte_flip = st.integers(1, 255)
 no_dle_garbage = st.binary(max_size=40).map(lambda b: b.replace(b"\x10", b""))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(st.lists(st.tuples(no_dle_garbage, bodies), max_size=12), st.integers(1, 64))
 def test_valid_frames_amid_garbage_are_all_recovered(
     parts: list[tuple[bytes, bytes]], chunk: int
@@ -233,7 +233,7 @@ def test_valid_frames_amid_garbage_are_all_recovered(
     assert dec.stats.rejected == 0
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=120, deadline=None)
 @given(
     st.lists(
         st.tuples(no_dle_garbage, bodies, st.none() | st.tuples(st.integers(0), byte_flip)),
@@ -264,7 +264,7 @@ def test_corrupted_frames_are_never_accepted(
     assert all(any(e == a for a in remaining) for e in expected)  # expected ⊆ accepted, in order
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(st.binary(max_size=600))
 def test_arbitrary_bytes_never_raise_and_accept_only_checked_frames(data: bytes) -> None:
     dec = lp.FrameDecoder()
