@@ -1,0 +1,12 @@
+# Operating-intention estimator (services/intention/params.py documents every field).
+# Membership peaks are this project's defaults: the paper's Figures 10-13 give no numbers.
+distance_peaks_m: [0.10, 0.30, 0.50, 0.80, 1.20]    # VN N M F VF [m]
+velocity_peaks_mps: [0.00, 0.10, 0.20, 0.30, 0.40]  # VSl Sl M F VF [m/s], positive closing
+force_peaks_n: [-10.0, 0.0, 10.0]                   # NB ZO PB [N], each axis
+step_peaks_mm: [150.0, 350.0]                       # S = 1 at or below, B = 1 at or above [mm]
+gain_movement: 1.2    # G_M, equation (2)
+gain_arm: 1.5         # G_A
+gain_risk: 1.0        # G_R
+history_length: 30    # n samples (6 s at the paper's 0.2 s period)
+risk_history: paper   # or: conservative (history may raise risk, never lower it)
+use_history: true

@@ -1,0 +1,120 @@
+"""Parameters of the operating-intention estimator (paper sections 3.2 and 4).
+
+The paper's Figures 10–13 show the shapes of the antecedent membership functions but give no
+numbers, so the peaks below are this project's defaults (issue 3), editable in
+``config/estimator.yaml``. Every input uses a *shouldered triangular partition*: one label
+per peak, a triangle between neighbouring peaks, the first label 1 at or below the first
+peak and the last label 1 at or above the last peak. The labels of one input then sum to 1
+and at most two of them are non-zero at any value, which the inference exploits.
+
+- distance [m], labels VN N M F VF
+- approach velocity [m/s], positive when closing, labels VSl Sl M F VF
+- force per axis [N], labels NB ZO PB
+- step length [mm], labels S B
+
+Gains G_M, G_A, G_R and the history length n are those of equation (2); the paper's values
+are G_M = 1.2, G_A = 1.5, G_R = 1.0 and n = 30 (sections 4 and 5.1).
+"""
+
+from __future__ import annotations
+
+from itertools import pairwise
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+RiskHistory = Literal["paper", "conservative"]
+
+
+def _strictly_increasing(peaks: tuple[float, ...]) -> tuple[float, ...]:
+    if any(b <= a for a, b in pairwise(peaks)):
+        raise ValueError(f"peaks must be strictly increasing, got {list(peaks)}")
+    return peaks
+
+
+class EstimatorParams(BaseModel):
+    """Everything the estimator core needs; frozen so a running estimator cannot drift."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    distance_peaks_m: tuple[float, float, float, float, float] = Field(
+        default=(0.10, 0.30, 0.50, 0.80, 1.20),
+        description="Peaks of the distance labels VN, N, M, F, VF [m] (paper Fig. 10)",
+    )
+    velocity_peaks_mps: tuple[float, float, float, float, float] = Field(
+        default=(0.00, 0.10, 0.20, 0.30, 0.40),
+        description="Peaks of the approach-velocity labels VSl, Sl, M, F, VF [m/s] (Fig. 11)",
+    )
+    force_peaks_n: tuple[float, float, float] = Field(
+        default=(-10.0, 0.0, 10.0),
+        description="Peaks of the force labels NB, ZO, PB, the same for x, y and z [N] (Fig. 12)",
+    )
+    step_peaks_mm: tuple[float, float] = Field(
+        default=(150.0, 350.0),
+        description="Step length [mm] at which S is 1 (and below) and B is 1 (and above) (Fig. 13)",
+    )
+    gain_movement: float = Field(
+        default=1.2, description="G_M, history gain of the degree of movement (equation 2)"
+    )
+    gain_arm: float = Field(
+        default=1.5, description="G_A, history gain of the degree of arm operation (equation 2)"
+    )
+    gain_risk: float = Field(
+        default=1.0, description="G_R, history gain of the degree of risk (equation 2)"
+    )
+    history_length: int = Field(
+        default=30, ge=1, le=10_000, description="n, number of past samples in equation (2)"
+    )
+    risk_history: RiskHistory = Field(
+        default="paper",
+        description=(
+            "'paper': risk corrected by equation (2) as written; 'conservative': the map uses "
+            "max(d_R, d'_R), so history may raise risk but never lower it"
+        ),
+    )
+    use_history: bool = Field(
+        default=True,
+        description="Apply equation (2); false makes the corrected values equal the raw ones",
+    )
+
+    @field_validator("distance_peaks_m", "velocity_peaks_mps", "force_peaks_n", "step_peaks_mm")
+    @classmethod
+    def _check_peaks(cls, peaks: tuple[float, ...]) -> tuple[float, ...]:
+        return _strictly_increasing(peaks)
+
+
+class ParamsError(ValueError):
+    """Base of every error raised while loading estimator parameters."""
+
+
+class ParamsFileError(ParamsError):
+    """The parameter file cannot be read or is not a YAML mapping."""
+
+
+class ParamsFieldError(ParamsError):
+    """A field of the parameter file is unknown or invalid; ``field`` names it."""
+
+    def __init__(self, path: str, field: str, message: str) -> None:
+        super().__init__(f"{path}: field '{field}': {message}")
+        self.path = path
+        self.field = field
+
+
+def load_params(path: str | Path) -> EstimatorParams:
+    """Read and validate an estimator YAML file; an empty file gives the defaults."""
+    try:
+        raw = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise ParamsFileError(f"{path}: {exc}") from exc
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ParamsFileError(f"{path}: expected a mapping of parameters, got {type(raw).__name__}")
+    try:
+        return EstimatorParams.model_validate(raw)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        field = ".".join(str(part) for part in first["loc"]) or "<root>"
+        raise ParamsFieldError(str(path), field, first["msg"]) from exc
