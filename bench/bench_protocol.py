@@ -62,7 +62,7 @@ def codec_stream(frame: p.Frame):  # type: ignore[no-untyped-def]
 
 def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 50_000
-    cases = [
+    cases: list[tuple[str, p.Frame, struct.Struct, tuple[object, ...]]] = [
         ("MOTION_COMMAND", MOTION, struct.Struct("<BHffffBBH"),
          (1, 7, 250.0, -250.0, 10.5, 0.0, 2, 0, 0)),
         ("TELEMETRY", TELEMETRY, struct.Struct("<BH4H4BffffBHIHH"),

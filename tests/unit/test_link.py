@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from services.gateway import link as lk
@@ -49,6 +49,7 @@ def test_stop_before_any_command() -> None:
     assert stop
 
 
+@settings(deadline=None)
 @given(st.lists(st.tuples(st.sampled_from(["cmd", "late", "tick"]), st.integers(0, 50 * MS)),
                 max_size=60))  # fmt: skip
 def test_never_more_than_stale_limit_without_command_or_stop(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import random
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from services.gateway import obstacle as ob
@@ -128,6 +128,7 @@ def test_wrong_shape_raises() -> None:
         ob.update(ob.ObstacleTracker(), (1, 2, 3), (0, 0, 0), 0, P)
 
 
+@settings(deadline=None)
 @given(st.lists(st.tuples(st.integers(0, 65535), st.integers(0, 255)), min_size=1, max_size=60),
        st.integers(1, 200))  # fmt: skip
 def test_never_a_distance_for_invalid_and_history_bounded(

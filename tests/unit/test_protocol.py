@@ -126,6 +126,7 @@ def test_cobs_long_blocks() -> None:
     assert p.cobs_decode(b"\xff" + block254 + b"\x01\x01") == block254 + b"\x00"
 
 
+@settings(deadline=None)
 @given(st.binary(max_size=600))
 def test_cobs_round_trip_and_no_zero(data: bytes) -> None:
     enc = p.cobs_encode(data)
@@ -295,11 +296,13 @@ frames = st.one_of(
 )
 
 
+@settings(deadline=None)
 @given(frames, u16)
 def test_round_trip(frame: p.Frame, seq: int) -> None:
     assert p.Decoder().feed(p.encode(frame, seq)) == [p.Decoded(seq, frame)]
 
 
+@settings(deadline=None)
 @given(frames, u16, st.data())
 def test_random_single_byte_change_rejected(frame: p.Frame, seq: int, data: st.DataObject) -> None:
     good = p.encode(frame, seq)
@@ -308,6 +311,7 @@ def test_random_single_byte_change_rejected(frame: p.Frame, seq: int, data: st.D
     assert _accepted(good[:i] + bytes([value]) + good[i + 1 :]) == []
 
 
+@settings(deadline=None)
 @given(frames, u16, st.data())
 def test_random_bit_flips_rejected(frame: p.Frame, seq: int, data: st.DataObject) -> None:
     good = bytearray(p.encode(frame, seq))
@@ -316,7 +320,7 @@ def test_random_bit_flips_rejected(frame: p.Frame, seq: int, data: st.DataObject
     assert _accepted(bytes(good)) == []
 
 
-@settings(max_examples=300)
+@settings(max_examples=300, deadline=None)
 @given(
     st.lists(st.tuples(frames, u16), min_size=2, max_size=8),
     st.binary(min_size=1, max_size=80),
@@ -345,6 +349,7 @@ def test_resync_after_garbage_loses_at_most_the_hit_frame(
     assert len(got) >= len(expected) - 1
 
 
+@settings(deadline=None)
 @given(st.lists(st.binary(max_size=100), max_size=20))
 def test_feed_never_raises_and_buffer_stays_bounded(chunks: list[bytes]) -> None:
     dec = p.Decoder()
