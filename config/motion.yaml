@@ -19,7 +19,8 @@ params:
   emergency_decel_mps2: 2.0     # stop, stale estimate and TTC stops brake at this rate
   emergency_turn_decel_radps2: 8.0
   track_width_m: 0.200          # Table 1 footprint width
-  risk_distance_m: 0.6          # a sensor closer than this blocks motion toward it
+  risk_distance_m: 0.6          # avoid_during_movement: a closer sensor blocks motion toward it
+  keep_out_m: 0.15              # every driving behavior: a closer sensor blocks motion toward it
   min_risk_scale: 0.25
   ttc_stop_s: 1.0               # full stop below this time-to-collision [s]
   estimate_max_age_s: 0.5       # intention runs at 5 Hz: 2.5 periods

@@ -30,6 +30,12 @@ Axes and the model per behavior (Table 2 of the paper names the five behaviors)
         every speed 0; outriggers keep their last command (retracting them under a load is
         what they are there to prevent).
 
+Keep-out distance
+    In ``move`` too, a sensor closer than ``keep_out_m`` blocks motion toward it, with the
+    same direction rules. Without it, a robot stopped by the TTC rule in front of a static
+    obstacle resumes (the approach velocity falls to 0), is stopped again, and so creeps up
+    to the obstacle asymptotically while the estimator's history still says ``move``.
+
 Time-to-collision stop
     For each sensor with an obstacle approaching (approach velocity > 0, positive when
     closing), TTC = distance / approach velocity [s]. When the smallest TTC is below
@@ -123,6 +129,11 @@ class MotionParams(BaseModel):
     )
     risk_distance_m: float = Field(
         default=0.6, gt=0, description="A sensor closer than this blocks motion toward it [m]"
+    )
+    keep_out_m: float = Field(
+        default=0.15, ge=0,
+        description="In every driving behavior, a sensor closer than this blocks motion "
+        "toward it [m]",
     )
     min_risk_scale: float = Field(
         default=0.25, ge=0, le=1, description="Speed scale at the highest degree of risk"
@@ -428,7 +439,7 @@ def _plan(
     scale = 1.0
     targets = _Targets()
     if behavior == "move":
-        targets = _drive_targets(force, p)
+        targets = _avoid(_drive_targets(force, p), 1.0, blocked_sensors(obstacles, p.keep_out_m))
     elif behavior == "avoid_during_movement":
         scale = risk_scale(estimate.risk if estimate is not None else 1.0, p)
         # Without fresh obstacle data there is nothing to steer away from: hold the wheels.

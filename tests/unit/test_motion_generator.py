@@ -372,3 +372,14 @@ def test_wheels_wait_while_the_follower_still_reports_outriggers_down() -> None:
     _, out = run("move", (10.0, 0.0, 0.0), 3.0, state=state, start_ns=2 * NS,
                  outriggers_deployed=False)
     assert out[-1].forward_mps > 0.0
+
+
+def test_keep_out_blocks_motion_toward_a_very_close_obstacle_in_move() -> None:
+    close = [SensorObstacle("front", P.keep_out_m - 0.01, 0.0)]
+    _, out = run("move", (20.0, 0.0, 0.0), 1.0, obstacles=close)
+    assert all(sp.forward_mps == 0.0 for sp in out)
+    _, back = run("move", (-20.0, 0.0, 0.0), 1.0, obstacles=close)
+    assert back[-1].forward_mps < 0.0
+    outside = [SensorObstacle("front", P.keep_out_m + 0.05, 0.0)]
+    _, out = run("move", (20.0, 0.0, 0.0), 1.0, obstacles=outside)
+    assert out[-1].forward_mps > 0.0
