@@ -3,6 +3,7 @@ publishers sent), SIGKILL a recorder (at most ~1 s lost), and replay into a seco
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -132,7 +133,7 @@ def test_record_sim_rates_with_zero_loss_then_replay_into_a_second_prefix(
     # Replay into a second prefix, faster than real time, and hear every message.
     second = "t" + uuid.uuid4().hex[:10]
     listener = make_bus("listener")
-    raw = listener.subscribe_raw(f"lfr/{second}/**")
+    raw = listener.subscribe_raw(f"lfr/{second}/**", capacity=2_000_000)  # polled after play
     typed = Bus(listener.session, second, "listener").subscribe(STEP_LENGTH)
     replayer = make_bus("replay")
     time.sleep(0.5)  # discovery of the listener's subscriptions
@@ -146,7 +147,9 @@ def test_record_sim_rates_with_zero_loss_then_replay_into_a_second_prefix(
         heard.extend(raw.poll())
         return len(heard) >= total
 
-    wait_for(all_heard, timeout_s=10)
+    with contextlib.suppress(AssertionError):
+        wait_for(all_heard, timeout_s=10)
+    print(f"replayed at 4x: heard {len(heard)} of {total} (listener inbox dropped {raw.dropped})")
     assert len(heard) == total
     assert {s.key for s in heard} == {k.replace(robot_id, second) for k in recorded}
     assert {s.encoding for s in heard if s.key.endswith("leader/force")} == {
