@@ -77,10 +77,10 @@ class _Inbox(Generic[T]):
     """A bounded queue filled by a zenoh callback and drained by the service thread."""
 
     def __init__(self, capacity: int, wake: threading.Condition) -> None:
-        self._items: deque[RawSample] = deque()
-        self._capacity = capacity
+        # deque(maxlen) drops the oldest on overflow; one lock (the bus's wake condition)
+        # guards every inbox, so a callback costs one acquire and one notify.
+        self._items: deque[RawSample] = deque(maxlen=capacity)
         self._wake = wake
-        self._lock = threading.Lock()
         self.received = 0
         self.dropped = 0
         self.subscriber: Any = None
@@ -92,21 +92,18 @@ class _Inbox(Generic[T]):
             encoding=str(sample.encoding),
             recv_ns=now_ns(),
         )
-        with self._lock:
+        with self._wake:
             self.received += 1
-            if len(self._items) >= self._capacity:
-                self._items.popleft()
+            if len(self._items) == self._items.maxlen:
                 self.dropped += 1
             self._items.append(raw)
-        with self._wake:
             self._wake.notify_all()
 
     def pending(self) -> int:
-        with self._lock:
-            return len(self._items)
+        return len(self._items)
 
     def _take(self) -> list[RawSample]:
-        with self._lock:
+        with self._wake:
             items = list(self._items)
             self._items.clear()
         return items
