@@ -177,13 +177,23 @@ def bench_simpful(system: Any, batch: BatchInputs, count: int) -> float:
     return (time.perf_counter() - t0) / len(rows) * 1e6
 
 
-def bench_batch(batch: BatchInputs, repeats: int) -> float:
-    """Samples/s of the batch path (history on), best of ``repeats``."""
+def _chunks(batch: BatchInputs, rows: int) -> list[BatchInputs]:
+    names = ("fx_n", "fy_n", "fz_n", "step_length_mm", "distance_m", "velocity_mps")
+    return [
+        BatchInputs(*(getattr(batch, n)[a : a + rows] for n in names))
+        for a in range(0, len(batch), rows)
+    ]
+
+
+def bench_batch(batch: BatchInputs, repeats: int, chunk_rows: int) -> float:
+    """Samples/s of the batch path (history on) fed ``chunk_rows`` at a time, best of repeats."""
+    chunks = _chunks(batch, chunk_rows)
     best = float("inf")
     for _ in range(repeats):
         estimator = BatchEstimator(EstimatorParams())
         t0 = time.perf_counter()
-        estimator.run(batch)
+        for chunk in chunks:
+            estimator.run(chunk)
         best = min(best, time.perf_counter() - t0)
     return len(batch) / best
 
@@ -206,7 +216,11 @@ def write_csv(path: Path, rows: int, seed: int) -> None:
 
 
 def bench_cli(path: Path, out: Path) -> tuple[float, float]:
-    """Wall time [s] and peak RSS [MiB] of ``lfr estimate`` as a whole process."""
+    """Wall time [s] and peak RSS [MiB] of ``lfr estimate`` as a whole process.
+
+    ``wait4`` gives the maximum RSS over the process and its (format worker) child, each
+    counted on its own.
+    """
     cmd = [
         sys.executable,
         "-m",
@@ -232,6 +246,14 @@ def main() -> int:
     args = parser.parse_args()
     live_n, simpful_n, batch_n = (500, 200, 200_000) if args.quick else (5_000, 1_000, 1_000_000)
 
+    # The CLI runs first, while this process is small: Linux carries a parent's peak RSS
+    # over fork/exec into the child's ru_maxrss, so big arrays here would inflate it.
+    with tempfile.TemporaryDirectory() as tmp:
+        small, big = Path(tmp) / "small.csv", Path(tmp) / "big.csv"
+        write_csv(small, max(args.rows // 10, 1), seed=4)
+        write_csv(big, args.rows, seed=5)
+        t_small, rss_small = bench_cli(small, Path(tmp) / "small_out.csv")
+        t_big, rss_big = bench_cli(big, Path(tmp) / "big_out.csv")
     batch = random_inputs(batch_n, seed=1)
     samples = _scalar_samples(random_inputs(live_n, seed=2))
     simpful_us = bench_simpful(
@@ -239,7 +261,8 @@ def main() -> int:
     )
     live_loop_us = bench_live_loop(samples, repeats=5)
     live_med_us, live_p99_us = bench_live(samples, repeats=2)
-    batch_sps = bench_batch(batch, repeats=3)
+    batch_sps = bench_batch(batch, repeats=3, chunk_rows=65_536)  # as lfr estimate feeds it
+    whole_sps = bench_batch(batch, repeats=3, chunk_rows=batch_n)
     simpful_sps = 1e6 / simpful_us
 
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
@@ -255,17 +278,10 @@ def main() -> int:
     print(
         f"live speed-up over simpful:       {simpful_us / live_loop_us:10.0f} x   (target >= 100 x)"
     )
-    print(
-        f"batch path ({batch_n:,} samples):     {batch_sps:14,.0f} samples/s  (target >= 2,000,000)"
-    )
+    print(f"batch path, 65,536-row chunks:    {batch_sps:14,.0f} samples/s  (target >= 2,000,000)")
+    print(f"batch path, one {batch_n:,}-sample call: {whole_sps:11,.0f} samples/s")
     print(f"batch speed-up over simpful:      {batch_sps / simpful_sps:10.0f} x")
 
-    with tempfile.TemporaryDirectory() as tmp:
-        small, big = Path(tmp) / "small.csv", Path(tmp) / "big.csv"
-        write_csv(small, max(args.rows // 10, 1), seed=4)
-        write_csv(big, args.rows, seed=5)
-        t_small, rss_small = bench_cli(small, Path(tmp) / "small_out.csv")
-        t_big, rss_big = bench_cli(big, Path(tmp) / "big_out.csv")
     print(
         f"lfr estimate, {args.rows // 10:>9,} rows: {t_small:6.2f} s, peak RSS {rss_small:6.1f} MiB"
     )
