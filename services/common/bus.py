@@ -186,6 +186,10 @@ class Publisher(Generic[M]):
         self.sent += 1
 
 
+def _cc(block: bool) -> zenoh.CongestionControl:
+    return zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+
+
 def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
     """A zenoh.Config from our settings (a JSON5 file first, then our keys on top)."""
     config = (
@@ -223,9 +227,15 @@ class Bus:
     def key(self, topic: Topic[Any]) -> str:
         return topic.key(self.robot_id)
 
-    def publisher(self, topic: Topic[M], *, express: bool = False) -> Publisher[M]:
+    def publisher(
+        self, topic: Topic[M], *, express: bool = False, block: bool = False
+    ) -> Publisher[M]:
+        """``block=True`` waits for the network instead of dropping when its queue is full:
+        for replay and soaks, where every message counts; live control keeps dropping."""
         encoding = zenoh.Encoding.APPLICATION_JSON.with_schema(topic.schema_name)
-        zpub = self.session.declare_publisher(self.key(topic), encoding=encoding, express=express)
+        zpub = self.session.declare_publisher(
+            self.key(topic), encoding=encoding, express=express, congestion_control=_cc(block)
+        )
         return Publisher(topic, self.key(topic), zpub, self.source)
 
     def subscribe(
@@ -243,8 +253,10 @@ class Bus:
         self._inboxes.append(inbox)
         return inbox
 
-    def put_raw(self, key: str, payload: bytes, encoding: str) -> None:
-        self.session.put(key, payload, encoding=zenoh.Encoding(encoding))
+    def put_raw(self, key: str, payload: bytes, encoding: str, *, block: bool = False) -> None:
+        self.session.put(
+            key, payload, encoding=zenoh.Encoding(encoding), congestion_control=_cc(block)
+        )
 
     def declare_alive(self, service: str) -> None:
         """Liveliness token ``lfr/<robot>/alive/<service>``, gone when the process is."""

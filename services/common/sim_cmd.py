@@ -23,21 +23,25 @@ from services.common.settings import ZenohSettings
 from services.common.watch import HEADER, format_estimate
 
 HUB_ENDPOINT = "tcp/127.0.0.1:7447"
+# The drivers' config files name the hardware ports; in the sim they dial the simulators.
+SIM_LEPTRINO = "socket://127.0.0.1:5760"
+SIM_FOLLOWER = "socket://127.0.0.1:5770"
 
 
 @dataclass(frozen=True, slots=True)
 class Process:
     name: str
     module: str
+    env: tuple[tuple[str, str], ...] = ()
 
 
 # Devices first, so the drivers find them listening.
 SIM_PIPELINE = (
     Process("sim_leptrino", "services.leader_sensor.sim_device"),
     Process("sim_follower", "services.sim_follower"),
-    Process("leader_sensor", "services.leader_sensor"),
-    Process("vision", "services.vision"),
-    Process("gateway", "services.gateway"),
+    Process("leader_sensor", "services.leader_sensor", (("LEADER_SENSOR_PORT", SIM_LEPTRINO),)),
+    Process("vision", "services.vision", (("VISION_SOURCE", "sim:"),)),
+    Process("gateway", "services.gateway", (("GATEWAY_PORT_URL", SIM_FOLLOWER),)),
     Process("intention", "services.intention"),
     Process("motion", "services.motion"),
 )
@@ -61,7 +65,8 @@ def _child_env(config_dir: str, robot_id: str) -> dict[str, str]:
 def start(processes: list[Process], env: dict[str, str]) -> list[subprocess.Popen[bytes]]:
     children = []
     for proc in processes:
-        children.append(subprocess.Popen([sys.executable, "-m", proc.module], env=env))
+        child_env = env | dict(proc.env)
+        children.append(subprocess.Popen([sys.executable, "-m", proc.module], env=child_env))
         time.sleep(0.3)  # let device servers bind before their drivers dial
     return children
 

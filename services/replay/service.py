@@ -114,7 +114,7 @@ def play(
             break
         if stop.is_set():
             break
-        bus.put_raw(item.message.key, item.message.payload, _encoding(item.message))
+        bus.put_raw(item.message.key, item.message.payload, _encoding(item.message), block=True)
         sent += 1
         now_s = time.monotonic()
         if progress is not None and now_s - last_report_s >= PROGRESS_PERIOD_S:
