@@ -50,6 +50,13 @@ else
 fi
 
 start_s=$SECONDS
+previous_id="$(docker image inspect -f '{{.Id}}' "$tag" 2>/dev/null || true)"
 log "docker build $tag from $base"
 docker build --build-arg "BASE_IMAGE=$base" -t "$tag" "${extra[@]}" "$REPO_ROOT"
+current_id="$(docker image inspect -f '{{.Id}}' "$tag")"
+if [[ -n "$previous_id" && "$previous_id" != "$current_id" ]]; then
+  # Each source change leaves the replaced image dangling (~620 MB apparent, mostly shared
+  # layers). Remove just that one; it stays if a container still uses it.
+  docker rmi "$previous_id" >/dev/null 2>&1 || log "kept replaced image $previous_id (in use)"
+fi
 log "built $tag in $((SECONDS - start_s)) s ($(docker image inspect -f '{{.Size}}' "$tag") bytes)"
