@@ -176,6 +176,13 @@ class Compose:
         state: dict[str, object] = json.loads(done.stdout)
         return state
 
+    def restart_count(self, service: str) -> int:
+        """How often Docker's restart policy has restarted the service's container."""
+        done = _docker("inspect", "-f", "{{.RestartCount}}", self.container_id(service))
+        if done.returncode != 0:
+            raise ComposeError(f"docker inspect failed: {done.stderr}")
+        return int(done.stdout)
+
     def _ready(self, container: str) -> bool:
         done = _docker("inspect", "-f", "{{json .State}}", container)
         if done.returncode != 0:
@@ -214,6 +221,10 @@ class Compose:
 
     def unpause(self, service: str) -> None:
         self.run("unpause", service)
+
+    def exec(self, service: str, *command: str) -> subprocess.CompletedProcess[str]:
+        """Run ``command`` in the service's running container (no TTY); raises on failure."""
+        return self.run("exec", "-T", service, *command)
 
     def logs(self, *services: str) -> str:
         return self.run("logs", "--no-color", *services, check=False).stdout

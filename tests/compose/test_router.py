@@ -98,3 +98,29 @@ def test_router_exits_zero_on_sigterm(compose: Compose) -> None:
     assert state["Status"] == "exited"
     assert state["ExitCode"] == 0, compose.logs("router")
     assert "router stopped cleanly" in compose.logs("router")
+
+
+# Kill the router's python from inside the container: a crash, not a `docker kill` (which
+# Docker counts as a manual stop and never restarts). PID 1 is tini (init: true).
+CRASH_ROUTER = """
+import os, signal
+for pid in filter(str.isdigit, os.listdir("/proc")):
+    with open(f"/proc/{pid}/cmdline", "rb") as f:
+        if b"services.router" in f.read() and int(pid) != os.getpid():
+            os.kill(int(pid), signal.SIGKILL)
+"""
+
+
+def test_router_restarts_after_a_crash_and_carries_traffic_again(compose: Compose) -> None:
+    compose.up("router")
+    first_zid = logged_router_zid(compose)
+    compose.exec("router", "python", "-c", CRASH_ROUTER)
+    deadline = time.monotonic() + 30.0
+    while compose.restart_count("router") == 0 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert compose.restart_count("router") == 1, compose.logs("router")
+    compose.wait_healthy("router", timeout_s=30.0)
+    zids = re.findall(r"zenoh router ([0-9a-f]+) listening on", compose.logs("router"))
+    assert len(zids) == 2 and zids[0] == first_zid and zids[1] != first_zid
+    with client_session(router_endpoint(compose)) as session:
+        assert [str(z) for z in session.info.routers_zid()] == [zids[1]]
