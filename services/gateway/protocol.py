@@ -25,11 +25,9 @@ import binascii
 import struct
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import IntEnum, IntFlag, StrEnum
-from typing import NamedTuple, TypeVar
-
-_E = TypeVar("_E", bound=IntEnum)
+from typing import Any, NamedTuple
 
 PROTOCOL_VERSION = 1
 DELIMITER = 0x00
@@ -208,12 +206,10 @@ _MOTION = struct.Struct("<ffffBB")
 _STOP = struct.Struct("<B")
 _TELEMETRY = struct.Struct("<4H4BffffBHIH")
 _READY = struct.Struct("<B")
-_PAYLOAD_LEN = {
-    FrameType.MOTION_COMMAND: _MOTION.size,
-    FrameType.STOP: _STOP.size,
-    FrameType.TELEMETRY: _TELEMETRY.size,
-    FrameType.READY: _READY.size,
-}
+# header and payload in one pack: one call, one bytes object, and 'H' range-checks seq
+_MOTION_DATA = struct.Struct("<BH" + _MOTION.format[1:])
+_TELEMETRY_DATA = struct.Struct("<BH" + _TELEMETRY.format[1:])
+_BYTE_DATA = struct.Struct("<BHB")  # STOP and READY: header + one u8
 _MIN_BODY = _HEADER.size + _CRC.size
 _VALID_FLAGS = int(CommandFlags.EMERGENCY_STOP | CommandFlags.CLEAR_FAULTS)
 _VALID_FAULTS = (1 << 9) - 1
@@ -227,17 +223,17 @@ _OUTRIGGER_VALUES = frozenset(int(o) for o in Outrigger)
 _OUTRIGGER_STATE_VALUES = frozenset(int(o) for o in OutriggerState)
 _FLAGS = tuple(CommandFlags(i) for i in range(_VALID_FLAGS + 1))
 _FAULTS = tuple(Fault(i) for i in range(_VALID_FAULTS + 1))
-_KINDS = {int(k): k for k in FrameType}
 
 
 # --- COBS -----------------------------------------------------------------------------
 
 _CODE = tuple(bytes([i]) for i in range(256))
+_SHORT_COBS = 254  # a chunk shorter than this holds no full 254-byte block: the fast paths
 
 
 def cobs_encode(data: bytes) -> bytes:
     """COBS-encode ``data`` (no delimiter added). Output has no zero byte."""
-    if len(data) < 254:  # every frame of ours: no block can reach the 254-byte limit
+    if len(data) < _SHORT_COBS:  # every frame of ours: no block can reach the 254-byte limit
         return b"".join([_CODE[len(c) + 1] + c for c in data.split(b"\x00")])
     out = bytearray()
     chunks = data.split(b"\x00")
@@ -254,11 +250,33 @@ def cobs_encode(data: bytes) -> bytes:
     return bytes(out)
 
 
+def _unstuff_short(data: bytes) -> bytearray:
+    """COBS-decode a non-empty chunk of fewer than 255 bytes holding no zero byte, in place.
+
+    Returns a copy of ``data`` whose code bytes are overwritten with the zeros they stand
+    for; the decoded bytes are ``[1:]`` (the first code byte stands for no zero). In a chunk
+    this short a 0xFF code always overruns, so "every code but 0xFF marks a zero" holds.
+    Walking the code chain costs one step per zero, with no slices or joins.
+    """
+    n = len(data)
+    buf = bytearray(data)
+    i = data[0]
+    while i < n:
+        code = buf[i]
+        buf[i] = 0
+        i += code  # code >= 1: the caller guarantees no zero byte, so this always advances
+    if i != n:
+        raise CobsError(f"code chain ends at {i}, past {n} bytes")
+    return buf
+
+
 def _cobs_unstuff(data: bytes) -> bytes:
     """COBS-decode ``data`` known to hold no zero byte (a chunk split at delimiters)."""
+    n = len(data)
+    if 0 < n < _SHORT_COBS:
+        return bytes(_unstuff_short(data)[1:])
     parts = []
     i = 0
-    n = len(data)
     while i < n:
         code = data[i]
         end = i + code
@@ -293,15 +311,9 @@ def seq_delta(new: int, old: int) -> int:
 
 
 # --- encoding -------------------------------------------------------------------------
-# Integer ranges are enforced by struct itself (struct.error becomes EncodeError); floats by
-# one chained comparison each, which is False for NaN and for ±inf as well as out of bounds.
-
-
-def _enum_value(kind: type[_E], value: int, name: str) -> _E:
-    try:
-        return kind(value)
-    except ValueError:
-        raise EncodeError(f"{name}={value!r} is not a {kind.__name__}") from None
+# Each encoder returns ``type | seq | payload`` from one struct pack. Integer ranges (seq
+# included) are enforced by struct itself (struct.error becomes EncodeError); floats by one
+# chained comparison each, which is False for NaN and for ±inf as well as out of bounds.
 
 
 def _check_int(value: int, hi: int, name: str) -> None:
@@ -309,7 +321,15 @@ def _check_int(value: int, hi: int, name: str) -> None:
         raise EncodeError(f"{name}={value!r} outside 0..{hi}")
 
 
-def _motion_payload(f: MotionFrame) -> bytes:
+def _pack(fmt: struct.Struct, what: str, *values: object) -> bytes:
+    """The slow path's pack: names the frame when an integer (seq included) is out of range."""
+    try:
+        return fmt.pack(*values)
+    except struct.error as exc:
+        raise EncodeError(f"{what}: seq or integer field out of range: {exc}") from None
+
+
+def _motion_data(f: MotionFrame, seq: int) -> bytes:
     b = MAX_SPEED_MM_S
     left, right, lift, arm = f.left_wheel_mm_s, f.right_wheel_mm_s, f.lift_mm_s, f.arm_mm_s
     if not (-b <= left <= b and -b <= right <= b and -b <= lift <= b and -b <= arm <= b):
@@ -319,10 +339,13 @@ def _motion_payload(f: MotionFrame) -> bytes:
         raise EncodeError(f"reserved flag bits set: {flags:#x}")
     if f.outrigger not in _OUTRIGGER_VALUES:
         raise EncodeError(f"outrigger={f.outrigger!r} is not an Outrigger")
-    return _MOTION.pack(left, right, lift, arm, f.outrigger, flags)
+    try:
+        return _MOTION_DATA.pack(0x01, seq, left, right, lift, arm, f.outrigger, flags)
+    except struct.error as exc:  # seq out of range, or a non-integer outrigger
+        raise EncodeError(f"seq={seq!r} outrigger={f.outrigger!r}: {exc}") from None
 
 
-def _telemetry_payload(f: TelemetryFrame) -> bytes:
+def _telemetry_data(f: TelemetryFrame, seq: int) -> bytes:
     if len(f.ranges_mm) != 4 or len(f.range_status) != 4:
         raise EncodeError("telemetry needs exactly four ranges and four statuses")
     v, x = MAX_SPEED_MM_S, MAX_POSITION_MM
@@ -332,106 +355,163 @@ def _telemetry_payload(f: TelemetryFrame) -> bytes:
     faults = int(f.faults)
     if faults & ~_VALID_FAULTS or f.outrigger not in _OUTRIGGER_STATE_VALUES:
         raise EncodeError(f"faults={faults:#x} outrigger={f.outrigger!r}")
+    return _pack(
+        _TELEMETRY_DATA, "telemetry", 0x81, seq, *f.ranges_mm, *f.range_status,
+        f.left_wheel_mm_s, f.right_wheel_mm_s, f.lift_position_mm, f.arm_position_mm,
+        f.outrigger, faults, f.uptime_ms, f.last_command_seq,
+    )  # fmt: skip
+
+
+def _stop_data(f: StopFrame, seq: int) -> bytes:
     try:
-        return _TELEMETRY.pack(
-            *f.ranges_mm, *f.range_status, f.left_wheel_mm_s, f.right_wheel_mm_s,
-            f.lift_position_mm, f.arm_position_mm, f.outrigger, faults, f.uptime_ms,
-            f.last_command_seq,
-        )  # fmt: skip
-    except struct.error as exc:
-        raise EncodeError(f"telemetry integer out of range: {exc}") from None
+        reason = StopReason(f.reason)
+    except ValueError:
+        raise EncodeError(f"reason={f.reason!r} is not a StopReason") from None
+    return _pack(_BYTE_DATA, "stop", 0x02, seq, reason)
 
 
-def _payload(frame: Frame) -> tuple[FrameType, bytes]:
-    if isinstance(frame, MotionFrame):
-        return FrameType.MOTION_COMMAND, _motion_payload(frame)
-    if isinstance(frame, TelemetryFrame):
-        return FrameType.TELEMETRY, _telemetry_payload(frame)
-    if isinstance(frame, StopFrame):
-        return FrameType.STOP, _STOP.pack(_enum_value(StopReason, frame.reason, "reason"))
-    if isinstance(frame, ReadyFrame):
-        _check_int(frame.protocol_version, 0xFF, "protocol_version")
-        return FrameType.READY, _READY.pack(frame.protocol_version)
-    raise EncodeError(f"not a frame: {frame!r}")
+def _ready_data(f: ReadyFrame, seq: int) -> bytes:
+    _check_int(f.protocol_version, 0xFF, "protocol_version")
+    return _pack(_BYTE_DATA, "ready", 0x82, seq, f.protocol_version)
+
+
+_ENCODERS: dict[type, Callable[[Any, int], bytes]] = {
+    MotionFrame: _motion_data,
+    TelemetryFrame: _telemetry_data,
+    StopFrame: _stop_data,
+    ReadyFrame: _ready_data,
+}
+
+
+def _encoder(frame: Frame) -> Callable[[Any, int], bytes]:
+    encoder = _ENCODERS.get(type(frame))
+    if encoder is None:  # a subclass of a frame type, or not a frame at all
+        encoder = next((e for k, e in _ENCODERS.items() if isinstance(frame, k)), None)
+        if encoder is None:
+            raise EncodeError(f"not a frame: {frame!r}")
+    return encoder
 
 
 def encode_body(frame: Frame, seq: int) -> bytes:
     """``type | seq | payload | crc`` before COBS; raises EncodeError on a bad field."""
-    _check_int(seq, SEQ_MODULUS - 1, "seq")
-    ftype, payload = _payload(frame)
-    data = _HEADER.pack(ftype, seq) + payload
+    data = (_ENCODERS.get(type(frame)) or _encoder(frame))(frame, seq)
     return data + _CRC.pack(binascii.crc_hqx(data, 0xFFFF))
 
 
 def encode(frame: Frame, seq: int) -> bytes:
     """The frame as it goes on the wire: ``COBS(body)`` followed by the 0x00 delimiter."""
-    return cobs_encode(encode_body(frame, seq)) + b"\x00"
+    data = (_ENCODERS.get(type(frame)) or _encoder(frame))(frame, seq)
+    body = data + _CRC.pack(binascii.crc_hqx(data, 0xFFFF))
+    # cobs_encode's short path inlined (a body is at most 39 bytes), delimiter in the join
+    parts = [_CODE[len(c) + 1] + c for c in body.split(b"\x00")]
+    parts.append(b"\x00")
+    return b"".join(parts)
 
 
 # --- decoding -------------------------------------------------------------------------
+# Parsers read straight from the un-stuffed buffer at an offset (no payload slice), and
+# build the frozen frames through their slot descriptors: a frozen dataclass's __init__
+# assigns every field through object.__setattr__ by name, which costs more than the parse.
+
+_Buffer = bytes | bytearray
+_new = object.__new__
 
 
-def _finite(a: float, b: float, c: float, d: float) -> None:
+def _slot_setters(cls: type) -> tuple[Callable[[object, object], None], ...]:
+    """The ``__set__`` of each field's slot, in field order (bypasses the frozen guard)."""
+    return tuple(getattr(cls, f.name).__set__ for f in fields(cls))
+
+
+_SET_MOTION = _slot_setters(MotionFrame)
+_SET_TELEMETRY = _slot_setters(TelemetryFrame)
+
+
+def _parse_motion(b: _Buffer, at: int) -> MotionFrame:
+    left, right, lift, arm, outrigger, flags = _MOTION.unpack_from(b, at)
     # NaN or ±inf in any term makes the sum NaN or ±inf, and that times 0 is NaN (!= 0);
     # four binary32 values cannot overflow a double, so finite inputs always give 0.0.
-    if (a + b + c + d) * 0.0 != 0.0:
+    if (left + right + lift + arm) * 0.0 != 0.0:
         raise FieldError("non-finite float")
-
-
-def _decode_motion(p: bytes) -> MotionFrame:
-    left, right, lift, arm, outrigger, flags = _MOTION.unpack(p)
-    _finite(left, right, lift, arm)
     if outrigger > _MAX_OUTRIGGER or flags & ~_VALID_FLAGS:
         raise FieldError(f"outrigger={outrigger} flags={flags:#x}")
-    return MotionFrame(left, right, lift, arm, _OUTRIGGERS[outrigger], _FLAGS[flags])
+    f = _new(MotionFrame)
+    s0, s1, s2, s3, s4, s5 = _SET_MOTION
+    s0(f, left)
+    s1(f, right)
+    s2(f, lift)
+    s3(f, arm)
+    s4(f, _OUTRIGGERS[outrigger])
+    s5(f, _FLAGS[flags])
+    return f
 
 
-def _decode_telemetry(p: bytes) -> TelemetryFrame:
-    v = _TELEMETRY.unpack(p)
-    _finite(v[8], v[9], v[10], v[11])
+def _parse_telemetry(b: _Buffer, at: int) -> TelemetryFrame:
+    v = _TELEMETRY.unpack_from(b, at)
+    if (v[8] + v[9] + v[10] + v[11]) * 0.0 != 0.0:  # finiteness, as in _parse_motion
+        raise FieldError("non-finite float")
     outrigger, faults = v[12], v[13]
     if outrigger > _MAX_OUTRIGGER_STATE or faults & ~_VALID_FAULTS:
         raise FieldError(f"outrigger={outrigger} faults={faults:#x}")
-    return TelemetryFrame(
-        (v[0], v[1], v[2], v[3]), (v[4], v[5], v[6], v[7]), v[8], v[9], v[10], v[11],
-        _OUTRIGGER_STATES[outrigger], _FAULTS[faults], v[14], v[15],
-    )  # fmt: skip
+    f = _new(TelemetryFrame)
+    s0, s1, s2, s3, s4, s5, s6, s7, s8, s9 = _SET_TELEMETRY
+    s0(f, v[0:4])
+    s1(f, v[4:8])
+    s2(f, v[8])
+    s3(f, v[9])
+    s4(f, v[10])
+    s5(f, v[11])
+    s6(f, _OUTRIGGER_STATES[outrigger])
+    s7(f, _FAULTS[faults])
+    s8(f, v[14])
+    s9(f, v[15])
+    return f
 
 
-def _decode_stop(p: bytes) -> StopFrame:
-    (reason,) = _STOP.unpack(p)
+def _parse_stop(b: _Buffer, at: int) -> StopFrame:
+    reason = b[at]
     if reason > _MAX_STOP_REASON:
         raise FieldError(f"stop reason {reason}")
     return StopFrame(StopReason(reason))
 
 
-def _decode_ready(p: bytes) -> ReadyFrame:
-    return ReadyFrame(_READY.unpack(p)[0])
+def _parse_ready(b: _Buffer, at: int) -> ReadyFrame:
+    return ReadyFrame(b[at])
 
 
-_DECODERS: dict[FrameType, Callable[[bytes], Frame]] = {
-    FrameType.MOTION_COMMAND: _decode_motion,
-    FrameType.STOP: _decode_stop,
-    FrameType.TELEMETRY: _decode_telemetry,
-    FrameType.READY: _decode_ready,
+# type byte -> (type, payload length, parser)
+_PARSERS: dict[int, tuple[FrameType, int, Callable[[_Buffer, int], Frame]]] = {
+    FrameType.MOTION_COMMAND: (FrameType.MOTION_COMMAND, _MOTION.size, _parse_motion),
+    FrameType.STOP: (FrameType.STOP, _STOP.size, _parse_stop),
+    FrameType.TELEMETRY: (FrameType.TELEMETRY, _TELEMETRY.size, _parse_telemetry),
+    FrameType.READY: (FrameType.READY, _READY.size, _parse_ready),
 }
+_tuple_new = tuple.__new__
+
+
+def _parse(b: _Buffer, at: int) -> Decoded:
+    """Check and parse the body ``b[at:]``; raises a ProtocolError subclass when invalid.
+
+    Checks run in a fixed order (length, CRC, type, payload length, fields), so a chunk
+    with several faults is always counted under the same reason.
+    """
+    size = len(b) - at
+    if size < _MIN_BODY:
+        raise LengthError(f"{size} bytes is shorter than header + CRC")
+    end = len(b) - 2
+    if binascii.crc_hqx(b[at:end], 0xFFFF) != b[end] | b[end + 1] << 8:
+        raise CrcError(f"crc {b[end] | b[end + 1] << 8:#06x} does not match")
+    spec = _PARSERS.get(b[at])
+    if spec is None:
+        raise UnknownTypeError(f"type {b[at]:#04x}")
+    kind, payload_len, parse = spec
+    if size - _MIN_BODY != payload_len:
+        raise LengthError(f"{kind.name} payload is {size - _MIN_BODY} bytes")
+    return _tuple_new(Decoded, (b[at + 1] | b[at + 2] << 8, parse(b, at + 3)))
 
 
 def decode_body(body: bytes) -> Decoded:
     """Check and parse one un-stuffed body. Raises a ProtocolError subclass when invalid."""
-    if len(body) < _MIN_BODY:
-        raise LengthError(f"{len(body)} bytes is shorter than header + CRC")
-    data, (crc,) = body[:-2], _CRC.unpack_from(body, len(body) - 2)
-    if binascii.crc_hqx(data, 0xFFFF) != crc:
-        raise CrcError(f"crc {crc:#06x} does not match")
-    ftype, seq = _HEADER.unpack_from(data)
-    kind = _KINDS.get(ftype)
-    if kind is None:
-        raise UnknownTypeError(f"type {ftype:#04x}")
-    payload = data[_HEADER.size :]
-    if len(payload) != _PAYLOAD_LEN[kind]:
-        raise LengthError(f"{kind.name} payload is {len(payload)} bytes")
-    return Decoded(seq, _DECODERS[kind](payload))
+    return _parse(body, 0)
 
 
 def decode_chunk(chunk: bytes) -> Decoded:
@@ -465,19 +545,33 @@ class Decoder:
         if b"\x00" not in data:
             self._append(data)
             return []
-        parts = bytes(data).split(b"\x00")
-        out: list[Decoded] = []
-        first = parts[0]
-        if self._discarding:
+        chunks = bytes(data).split(b"\x00")
+        tail = chunks.pop()  # bytes after the last delimiter: the start of the next frame
+        if self._discarding:  # the first chunk ends an overflowed run: drop it
             self._discarding = False
             self._buf.clear()
-        else:
-            self._buf += first
-            self._take(bytes(self._buf), out)
+            chunks[0] = b""
+        elif self._buf:
+            self._buf += chunks[0]
+            chunks[0] = bytes(self._buf)
             self._buf.clear()
-        for chunk in parts[1:-1]:
-            self._take(chunk, out)
-        self._append(parts[-1])
+        out: list[Decoded] = []
+        accepted = 0
+        for chunk in chunks:
+            if not chunk:
+                continue
+            if len(chunk) > MAX_ENCODED_LEN:
+                self.rejected[RejectReason.OVERFLOW] += 1
+                continue
+            try:
+                out.append(_parse(_unstuff_short(chunk), 1))
+            except ProtocolError as exc:
+                self.rejected[exc.reason] += 1
+                continue
+            accepted += 1
+        self.accepted += accepted
+        if tail:
+            self._append(tail)
         return out
 
     def _append(self, data: bytes) -> None:
@@ -488,16 +582,3 @@ class Decoder:
             self.rejected[RejectReason.OVERFLOW] += 1
             self._discarding = True
             self._buf.clear()
-
-    def _take(self, chunk: bytes, out: list[Decoded]) -> None:
-        if not chunk:
-            return
-        if len(chunk) > MAX_ENCODED_LEN:
-            self.rejected[RejectReason.OVERFLOW] += 1
-            return
-        try:
-            out.append(decode_body(_cobs_unstuff(chunk)))
-        except ProtocolError as exc:
-            self.rejected[exc.reason] += 1
-            return
-        self.accepted += 1
