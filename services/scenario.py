@@ -247,6 +247,16 @@ def noisy_inputs_at(scenario: Scenario, t_s: float, rng: np.random.Generator) ->
     )
 
 
+def loop_phase_s(scenario: Scenario, wall_ns: int) -> float:
+    """Where a looping scenario stands at Unix time ``wall_ns`` [s into the loop].
+
+    Loops are aligned to the Unix epoch, so simulated devices started at different moments
+    (each its own process or container) that begin their scenario clocks here all play the
+    same moment of the session. A scenario that does not loop starts at 0.
+    """
+    return (wall_ns / 1e9) % scenario.duration_s if scenario.loop else 0.0
+
+
 def sample(scenario: Scenario, period_s: float, seed: int | None = 0) -> Iterator[OperatorInputs]:
     """Inputs every ``period_s`` from t = 0 to the end; ``seed=None`` gives noise-free values."""
     rng = np.random.default_rng(seed) if seed is not None else None

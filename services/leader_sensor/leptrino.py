@@ -366,8 +366,6 @@ class FilterSetting:
     code: int
 
 
-
-
 @dataclass(frozen=True, slots=True)
 class DataFrame:
     """One sample: six raw counts Fx Fy Fz Mx My Mz and the status byte."""

@@ -33,7 +33,7 @@ from services.common.bus import Bus
 from services.common.runner import DeviceUnavailable, main_for
 from services.common.settings import ConfigError, ServiceSettings, resolve_config_file
 from services.leader_sensor.sim_sensor import ControlError, SimSensor, SimSensorParams
-from services.scenario import ScenarioError, load_scenario
+from services.scenario import ScenarioError, load_scenario, loop_phase_s
 
 NAME = "sim_leptrino"
 SUBSCRIBES = ()
@@ -219,8 +219,9 @@ def serve(settings: SimLeptrinoSettings, bus: Bus, stop: threading.Event) -> Non
     except ScenarioError as exc:
         raise ConfigError(str(exc)) from exc
     try:
-        server = SimServer(SimSensor(scenario, settings.device), settings.host, settings.port,
-                           settings.control_port)  # fmt: skip
+        # Start where the looping session stands on the wall clock, like the other simulators.
+        device = SimSensor(scenario, settings.device, loop_phase_s(scenario, time.time_ns()))
+        server = SimServer(device, settings.host, settings.port, settings.control_port)
     except OSError as exc:
         raise DeviceUnavailable(f"cannot listen on {settings.host}: {exc}") from exc
     log.info("serving %s, control port %d", server.url, server.control_port)

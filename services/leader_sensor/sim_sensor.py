@@ -91,9 +91,12 @@ class SimStats:
 class SimSensor:
     """The device model: answers commands and produces paced data frames."""
 
-    def __init__(self, scenario: Scenario, params: SimSensorParams | None = None) -> None:
+    def __init__(
+        self, scenario: Scenario, params: SimSensorParams | None = None, t_offset_s: float = 0.0
+    ) -> None:
         self.scenario = scenario
         self.params = params or SimSensorParams()
+        self.t_offset_s = t_offset_s  # scenario time of frame 0 [s]
         self.faults = Faults()
         self.stats = SimStats()
         self.rated = lp.RatedValues(
@@ -213,7 +216,7 @@ class SimSensor:
         if self.faults.freeze:
             counts, status = self._last_counts, 0
         else:
-            t_s = k / self.params.rate_hz
+            t_s = self.t_offset_s + k / self.params.rate_hz
             fx, fy, fz = noisy_inputs_at(self.scenario, t_s, self._rng).force_n
             h = self.params.grip_height_m
             counts, status = lp.si_to_counts((fx, fy, fz, -h * fy, h * fx, 0.0), self.rated)
@@ -266,5 +269,3 @@ def _corrupt(body: bytes, offset: int) -> bytes:
     damaged = bytearray(body)
     damaged[offset] ^= 0x01 if damaged[offset] not in (0x10, 0x11) else 0x04
     return b"\x10\x02" + lp.stuff(bytes(damaged)) + bytes((lp.DLE, lp.ETX, check))
-
-

@@ -206,6 +206,7 @@ class Firmware:
         self._rejected_reported = self.decoder.rejected_total
         # Next slot strictly after now: a late caller skips missed slots instead of bursting.
         elapsed_ns = now_ns - self.boot_ns
-        self.telemetry_sent = max(self.telemetry_sent + 1,
-                                  int(elapsed_ns * self.telemetry_hz // _NS_PER_S) + 1)
+        self.telemetry_sent = max(
+            self.telemetry_sent + 1, int(elapsed_ns * self.telemetry_hz // _NS_PER_S) + 1
+        )
         return self._send(frame)

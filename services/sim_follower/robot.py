@@ -116,8 +116,9 @@ def _toward(current: float, target: float, max_change: float) -> float:
     return current + max(-max_change, min(max_change, target - current))
 
 
-def integrate_pose(pose: Pose2D, left_mps: float, right_mps: float, track_m: float,
-                   dt_s: float) -> Pose2D:
+def integrate_pose(
+    pose: Pose2D, left_mps: float, right_mps: float, track_m: float, dt_s: float
+) -> Pose2D:
     """Exact differential-drive arc over ``dt_s`` at constant wheel speeds."""
     v = (left_mps + right_mps) / 2.0
     dtheta = (right_mps - left_mps) / track_m * dt_s
@@ -128,8 +129,9 @@ def integrate_pose(pose: Pose2D, left_mps: float, right_mps: float, track_m: flo
     return Pose2D(pose.x_m + chord * math.cos(mid), pose.y_m + chord * math.sin(mid), heading)
 
 
-def _axis(position_m: float, speed_mps: float, travel_m: float, dt_s: float
-          ) -> tuple[float, float, bool]:
+def _axis(
+    position_m: float, speed_mps: float, travel_m: float, dt_s: float
+) -> tuple[float, float, bool]:
     """Position, actual speed and whether the axis sits on a limit after the step."""
     new = position_m + speed_mps * dt_s
     if new <= 0.0 and speed_mps < 0.0:
@@ -160,18 +162,27 @@ def step_robot(
         raise StepError(f"dt_s={dt_s!r}")
     if hard_stop:
         # Every motor stops where it is, the outriggers included.
-        state = replace(state, left_mps=0.0, right_mps=0.0, lift_mps=0.0, arm_mps=0.0,
-                        outrigger_target=state.outrigger_fraction)
+        state = replace(
+            state,
+            left_mps=0.0,
+            right_mps=0.0,
+            lift_mps=0.0,
+            arm_mps=0.0,
+            outrigger_target=state.outrigger_fraction,
+        )
         targets = STOPPED
     dv = params.wheel_accel_mps2 * dt_s
     left = _toward(state.left_mps, _clip(targets.left_mps, params.max_wheel_mps), dv)
     right = _toward(state.right_mps, _clip(targets.right_mps, params.max_wheel_mps), dv)
     pose = integrate_pose(state.pose, left, right, params.track_m, dt_s)
-    lift, lift_v, lift_lim = _axis(state.lift_m, _clip(targets.lift_mps, params.max_lift_mps),
-                                   params.lift_travel_m, dt_s)
-    arm, arm_v, arm_lim = _axis(state.arm_m, _clip(targets.arm_mps, params.max_arm_mps),
-                                params.arm_travel_m, dt_s)
+    lift, lift_v, lift_lim = _axis(
+        state.lift_m, _clip(targets.lift_mps, params.max_lift_mps), params.lift_travel_m, dt_s
+    )
+    arm, arm_v, arm_lim = _axis(
+        state.arm_m, _clip(targets.arm_mps, params.max_arm_mps), params.arm_travel_m, dt_s
+    )
     goal = _outrigger_target(state, targets.outrigger)
     fraction = _toward(state.outrigger_fraction, goal, dt_s / params.outrigger_travel_s)
-    return RobotState(pose, left, right, lift, lift_v, arm, arm_v, fraction, goal,
-                      lift_lim or arm_lim)
+    return RobotState(
+        pose, left, right, lift, lift_v, arm, arm_v, fraction, goal, lift_lim or arm_lim
+    )

@@ -30,7 +30,7 @@ from services.common.bus import Bus, Publisher
 from services.common.clock import now_ns
 from services.common.runner import DeviceUnavailable, main_for
 from services.common.settings import ConfigError, ServiceSettings, resolve_config_file
-from services.scenario import Scenario, ScenarioError, World, load_scenario
+from services.scenario import Scenario, ScenarioError, World, load_scenario, loop_phase_s
 from services.sim_follower.simulator import SimParams, Simulator, Truth
 from services.sim_follower.world import clearance, discs_at
 
@@ -130,24 +130,38 @@ class Link:
 
 
 def _obstacles(world: World, t_s: float) -> tuple[ObstaclePose, ...]:
-    out = [ObstaclePose(kind="wall", x_m=(w.x0_m + w.x1_m) / 2, y_m=(w.y0_m + w.y1_m) / 2,
-                        radius_m=((w.x1_m - w.x0_m) ** 2 + (w.y1_m - w.y0_m) ** 2) ** 0.5 / 2)
-           for w in world.walls]
-    out += [ObstaclePose(kind="box", x_m=b.x_m, y_m=b.y_m,
-                         radius_m=((b.width_m / 2) ** 2 + (b.depth_m / 2) ** 2) ** 0.5)
-            for b in world.boxes]
-    out += [ObstaclePose(kind="mover", x_m=d.x_m, y_m=d.y_m, radius_m=d.radius_m)
-            for d in discs_at(world, t_s)]
+    out = [
+        ObstaclePose(
+            kind="wall",
+            x_m=(w.x0_m + w.x1_m) / 2,
+            y_m=(w.y0_m + w.y1_m) / 2,
+            radius_m=((w.x1_m - w.x0_m) ** 2 + (w.y1_m - w.y0_m) ** 2) ** 0.5 / 2,
+        )
+        for w in world.walls
+    ]
+    out += [
+        ObstaclePose(
+            kind="box",
+            x_m=b.x_m,
+            y_m=b.y_m,
+            radius_m=((b.width_m / 2) ** 2 + (b.depth_m / 2) ** 2) ** 0.5,
+        )
+        for b in world.boxes
+    ]
+    out += [
+        ObstaclePose(kind="mover", x_m=d.x_m, y_m=d.y_m, radius_m=d.radius_m)
+        for d in discs_at(world, t_s)
+    ]
     return tuple(out[:MAX_OBSTACLES])
 
 
-def truth_message(sim: Simulator, truth: Truth, pub: Publisher[SimTruth], mono_ns: int
-                  ) -> SimTruth:
+def truth_message(sim: Simulator, truth: Truth, pub: Publisher[SimTruth], mono_ns: int) -> SimTruth:
     """Ground truth on the wire; stamped with the wall clock, ages from the sim clock."""
     r = truth.robot
     last = sim.firmware.last_command_ns
-    gap = clearance(r.pose, sim.params.robot.footprint, sim.segments,
-                    discs_at(sim.world, truth.world_t_s))
+    gap = clearance(
+        r.pose, sim.params.robot.footprint, sim.segments, discs_at(sim.world, truth.world_t_s)
+    )
     return SimTruth(
         header=pub.header(),
         x_m=r.pose.x_m, y_m=r.pose.y_m, heading_rad=r.pose.heading_rad,
@@ -171,8 +185,7 @@ def load_world(settings: SimFollowerSettings) -> Scenario:
         raise ConfigError(str(exc)) from exc
 
 
-def make_simulator(settings: SimFollowerSettings, scenario: Scenario, start_ns: int
-                   ) -> Simulator:
+def make_simulator(settings: SimFollowerSettings, scenario: Scenario, start_ns: int) -> Simulator:
     world = scenario.world if scenario.world is not None else World()
     period = scenario.duration_s if scenario.loop else None
     rng = np.random.default_rng(settings.seed)
@@ -181,10 +194,13 @@ def make_simulator(settings: SimFollowerSettings, scenario: Scenario, start_ns: 
 
 def serve(settings: SimFollowerSettings, bus: Bus, stop: threading.Event) -> None:
     scenario = load_world(settings)
-    sim = make_simulator(settings, scenario, time.monotonic_ns())
+    # Loop boundaries on the wall clock, as the simulated leader devices play them.
+    phase_ns = round(loop_phase_s(scenario, time.time_ns()) * 1e9)
+    sim = make_simulator(settings, scenario, time.monotonic_ns() - phase_ns)
     link = Link(settings.host, settings.port)
-    log.info("follower simulator on tcp://%s:%d, scenario %s", settings.host, link.port,
-             scenario.name)
+    log.info(
+        "follower simulator on tcp://%s:%d, scenario %s", settings.host, link.port, scenario.name
+    )
     pub = bus.publisher(SIM_TRUTH)
     step_ns = round(1e9 / settings.step_hz)
     truth_every = max(1, round(settings.step_hz / settings.truth_hz))
@@ -194,8 +210,14 @@ def serve(settings: SimFollowerSettings, bus: Bus, stop: threading.Event) -> Non
         link.close()
 
 
-def _loop(sim: Simulator, link: Link, pub: Publisher[SimTruth], stop: threading.Event,
-          step_ns: int, truth_every: int) -> None:
+def _loop(
+    sim: Simulator,
+    link: Link,
+    pub: Publisher[SimTruth],
+    stop: threading.Event,
+    step_ns: int,
+    truth_every: int,
+) -> None:
     next_ns = time.monotonic_ns()
     ticks = 0
     while not stop.is_set():

@@ -149,8 +149,9 @@ class Simulator:
         if self._control.hard_stop:
             self.robot = step_robot(self.robot, STOPPED, 0.0, self.params.robot, True)
         t_s, _ = self.world_time_s(now_ns)
-        current = contacts(self.world, self.segments, self.robot.pose,
-                           self.params.robot.footprint, t_s)
+        current = contacts(
+            self.world, self.segments, self.robot.pose, self.params.robot.footprint, t_s
+        )
         self.collision_count += new_collisions(self.contacts, current)
         self.contacts = current
         if not self.firmware.telemetry_due(now_ns):
@@ -159,8 +160,14 @@ class Simulator:
         return self.firmware.telemetry(now_ns, self.robot, self.readings)
 
     def _read(self, t_s: float) -> tuple[RangeReading, ...]:
-        return read_sensors(self.robot.pose, self.segments, discs_at(self.world, t_s),
-                            self.params.robot.footprint, self.params.sensors, self.rng)
+        return read_sensors(
+            self.robot.pose,
+            self.segments,
+            discs_at(self.world, t_s),
+            self.params.robot.footprint,
+            self.params.sensors,
+            self.rng,
+        )
 
     def truth(self, now_ns: int) -> Truth:
         """Ground truth as of the last :meth:`advance` (stamped ``now_ns``)."""

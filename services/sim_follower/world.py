@@ -113,9 +113,7 @@ class Footprint:
 
 def static_segments(world: World) -> tuple[Segment, ...]:
     """Walls and the four edges of every box."""
-    segs = [
-        Segment(w.x0_m, w.y0_m, w.x1_m, w.y1_m, f"wall:{i}") for i, w in enumerate(world.walls)
-    ]
+    segs = [Segment(w.x0_m, w.y0_m, w.x1_m, w.y1_m, f"wall:{i}") for i, w in enumerate(world.walls)]
     for i, b in enumerate(world.boxes):
         hx, hy = b.width_m / 2.0, b.depth_m / 2.0
         c = [(b.x_m - hx, b.y_m - hy), (b.x_m + hx, b.y_m - hy),
@@ -243,8 +241,9 @@ def read_sensors(
     out = []
     for position in SENSOR_ORDER:
         origin, look = sensor_mount(position, pose, fp)
-        out.append(to_reading(position, cone_distance(origin, look, segments, discs, params),
-                              params, rng))
+        out.append(
+            to_reading(position, cone_distance(origin, look, segments, discs, params), params, rng)
+        )
     return tuple(out)
 
 
@@ -340,8 +339,10 @@ def segment_clearance(pose: Pose2D, fp: Footprint, seg: Segment) -> float:
     """Shortest distance [m] between the footprint rectangle and ``seg`` (0 when touching)."""
     if touches_segment(pose, fp, seg):
         return 0.0
-    ends = (_point_footprint_distance(pose, fp, seg.x0_m, seg.y0_m),
-            _point_footprint_distance(pose, fp, seg.x1_m, seg.y1_m))
+    ends = (
+        _point_footprint_distance(pose, fp, seg.x0_m, seg.y0_m),
+        _point_footprint_distance(pose, fp, seg.x1_m, seg.y1_m),
+    )
     corners = tuple(_point_segment_distance(c, seg) for c in footprint_corners(pose, fp))
     return min(*ends, *corners)
 
@@ -351,6 +352,7 @@ def clearance(
 ) -> float | None:
     """Distance [m] from the footprint to the nearest obstacle, None in an empty world."""
     gaps = [segment_clearance(pose, fp, s) for s in segments]
-    gaps += [max(0.0, _point_footprint_distance(pose, fp, d.x_m, d.y_m) - d.radius_m)
-             for d in discs]
+    gaps += [
+        max(0.0, _point_footprint_distance(pose, fp, d.x_m, d.y_m) - d.radius_m) for d in discs
+    ]
     return min(gaps) if gaps else None

@@ -40,7 +40,7 @@ from urllib.parse import parse_qs, unquote, urlparse
 import cv2
 import numpy as np
 
-from services.scenario import Scenario, ScenarioError, load_scenario
+from services.scenario import Scenario, ScenarioError, load_scenario, loop_phase_s
 from services.vision.sim_camera import SimCamera, SimCameraParams
 
 DEFAULT_SIM_FPS = 30.0
@@ -174,10 +174,12 @@ class SimCameraSource(FrameSource):
         realtime: bool = True,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
+        t_offset_s: float = 0.0,
     ) -> None:
         if not fps > 0:
             raise SourceSpecError(f"fps must be positive, got {fps}")
         self._camera = camera
+        self._t_offset_s = t_offset_s  # scenario time of frame 0 [s]
         self._period_s = 1.0 / fps
         self._realtime = realtime
         self._clock = clock
@@ -210,7 +212,7 @@ class SimCameraSource(FrameSource):
             return None
         index = self._due_index()
         self._next_index = index + 1
-        return self._camera.frame_at(index * self._period_s).frame_bgr
+        return self._camera.frame_at(self._t_offset_s + index * self._period_s).frame_bgr
 
     def close(self) -> None:
         self._closed = True
@@ -288,7 +290,11 @@ def _open_sim(spec: SourceSpec, params: SimCameraParams) -> SimCameraSource:
         raise SourceOpenError(str(exc)) from exc
     camera = SimCamera(scenario, params, seed=int(spec.number("seed", 0)))
     fps = spec.number("fps", DEFAULT_SIM_FPS)
-    return SimCameraSource(camera, fps=fps, realtime=spec.flag("realtime", True))
+    realtime = spec.flag("realtime", True)
+    # In real time, start where the looping session stands on the wall clock, so the camera
+    # plays the same moment as the simulated force sensor (services.scenario.loop_phase_s).
+    offset_s = loop_phase_s(scenario, time.time_ns()) if realtime else 0.0
+    return SimCameraSource(camera, fps=fps, realtime=realtime, t_offset_s=offset_s)
 
 
 def _open_device(spec: SourceSpec) -> CaptureSource:
@@ -307,9 +313,7 @@ def _open_device(spec: SourceSpec) -> CaptureSource:
     return CaptureSource(target, properties=props)
 
 
-def open_source(
-    spec: str | SourceSpec, sim_params: SimCameraParams | None = None
-) -> FrameSource:
+def open_source(spec: str | SourceSpec, sim_params: SimCameraParams | None = None) -> FrameSource:
     """Open the frame source named by ``spec`` (see the module docstring for the forms)."""
     parsed = parse_source(spec) if isinstance(spec, str) else spec
     if parsed.kind == "sim":

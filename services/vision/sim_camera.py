@@ -51,9 +51,7 @@ class SimCameraParams(BaseModel):
     )
     marker_diameter_mm: float = Field(default=30.0, gt=0, description="Marker diameter [mm]")
     marker_bgr: BgrTriple = Field(default=(40, 40, 200), description="Marker colour (B, G, R)")
-    background_bgr: BgrTriple = Field(
-        default=(95, 105, 115), description="Floor colour (B, G, R)"
-    )
+    background_bgr: BgrTriple = Field(default=(95, 105, 115), description="Floor colour (B, G, R)")
     axis_deg: float = Field(
         default=0.0, description="Direction of the step in the image, 0° along +x [deg]"
     )

@@ -173,8 +173,11 @@ def _foreground_box(mask: np.ndarray, pad_px: int) -> tuple[int, int, int, int] 
     if w == 0 or h == 0:
         return None
     height, width = mask.shape
-    return max(x - pad_px, 0), max(y - pad_px, 0), min(x + w + pad_px, width), min(
-        y + h + pad_px, height
+    return (
+        max(x - pad_px, 0),
+        max(y - pad_px, 0),
+        min(x + w + pad_px, width),
+        min(y + h + pad_px, height),
     )
 
 
