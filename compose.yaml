@@ -64,5 +64,105 @@ services:
       retries: 5
       start_period: 20s
 
+  # --- core: the estimator and the motion generator run in every profile ---------------------
+  intention:
+    <<: *lfr-service
+    command: ["python", "-m", "services.intention"]
+
+  motion:
+    <<: *lfr-service
+    command: ["python", "-m", "services.motion"]
+
+  # --- sim: simulated devices behind the real interfaces, and the real drivers on them ------
+  sim_leptrino:
+    <<: *lfr-service
+    command: ["python", "-m", "services.leader_sensor.sim_device"]
+    environment: {<<: *lfr-env, SIM_LEPTRINO_HOST: 0.0.0.0}
+    profiles: [sim]
+
+  sim_follower:
+    <<: *lfr-service
+    command: ["python", "-m", "services.sim_follower"]
+    # Ground truth at 100 Hz: the compose tests time the wheel stops from it.
+    environment: {<<: *lfr-env, SIM_FOLLOWER_HOST: 0.0.0.0, SIM_FOLLOWER_TRUTH_HZ: "100"}
+    profiles: [sim]
+
+  leader_sensor:
+    <<: *lfr-service
+    command: ["python", "-m", "services.leader_sensor"]
+    environment: {<<: *lfr-env, LEADER_SENSOR_PORT: "socket://sim_leptrino:5760"}
+    depends_on: {router: {condition: service_healthy}, sim_leptrino: {condition: service_started}}
+    profiles: [sim]
+
+  vision:
+    <<: *lfr-service
+    command: ["python", "-m", "services.vision"]
+    environment:
+      <<: *lfr-env
+      VISION_SOURCE: "sim:/app/config/scenarios/${LFR_SIM_SCENARIO:-sim_default}.yaml"
+    profiles: [sim]
+
+  gateway:
+    <<: *lfr-service
+    command: ["python", "-m", "services.gateway"]
+    environment: {<<: *lfr-env, GATEWAY_PORT_URL: "socket://sim_follower:5770"}
+    depends_on: {router: {condition: service_healthy}, sim_follower: {condition: service_started}}
+    profiles: [sim]
+
+  # --- hardware: the same drivers on the real devices (paths configurable) -----------------
+  leader_sensor_hw:
+    <<: *lfr-service
+    command: ["python", "-m", "services.leader_sensor"]
+    environment: {<<: *lfr-env, LEADER_SENSOR_PORT: /dev/force_sensor}
+    devices: ["${LFR_FORCE_SENSOR_DEVICE:-/dev/ttyACM0}:/dev/force_sensor"]
+    group_add: [dialout]
+    profiles: [hardware]
+
+  vision_hw:
+    <<: *lfr-service
+    command: ["python", "-m", "services.vision"]
+    environment: {<<: *lfr-env, VISION_SOURCE: /dev/camera}
+    devices: ["${LFR_CAMERA_DEVICE:-/dev/video0}:/dev/camera"]
+    group_add: [video]
+    profiles: [hardware]
+
+  gateway_hw:
+    <<: *lfr-service
+    command: ["python", "-m", "services.gateway"]
+    environment: {<<: *lfr-env, GATEWAY_PORT_URL: /dev/follower}
+    devices: ["${LFR_FOLLOWER_DEVICE:-/dev/ttyACM1}:/dev/follower"]
+    group_add: [dialout]
+    profiles: [hardware]
+
+  # --- record / replay ----------------------------------------------------------------------
+  recorder:
+    <<: *lfr-service
+    command: ["python", "-m", "services.recorder"]
+    environment:
+      <<: *lfr-env
+      RECORDER_SINK__DIRECTORY: /app/recordings
+      RECORDER_PROFILE: ${LFR_RECORD_PROFILE:-sim}
+    volumes:
+      - ./config:/app/config:ro
+      - recordings:/app/recordings
+    stop_grace_period: 20s
+    profiles: [record]
+
+  replay:
+    <<: *lfr-service
+    command: ["python", "-m", "services.replay"]
+    environment:
+      <<: *lfr-env
+      # Only the inputs: the live intention and motion services answer them.
+      REPLAY_FILE: /app/recordings/${LFR_REPLAY_FILE:-replay.mcap}
+      REPLAY_KEYS: '["lfr/*/leader/**", "lfr/*/follower/**"]'
+      REPLAY_LOOP: ${LFR_REPLAY_LOOP:-false}
+    volumes:
+      - ./config:/app/config:ro
+      - recordings:/app/recordings
+      - ./recordings:/app/shipped-recordings:ro
+    restart: "no"
+    profiles: [replay]
+
 volumes:
   recordings:

@@ -253,6 +253,12 @@ class Bus:
         self._inboxes.append(inbox)
         return inbox
 
+    def unsubscribe(self, inbox: _Inbox[Any]) -> None:
+        """Undeclare an inbox's subscriber; it receives nothing more."""
+        if inbox in self._inboxes:
+            self._inboxes.remove(inbox)
+            inbox.subscriber.undeclare()
+
     def put_raw(self, key: str, payload: bytes, encoding: str, *, block: bool = False) -> None:
         self.session.put(
             key, payload, encoding=zenoh.Encoding(encoding), congestion_control=_cc(block)
