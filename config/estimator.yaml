@@ -10,3 +10,11 @@ gain_risk: 1.0        # G_R
 history_length: 30    # n samples (6 s at the paper's 0.2 s period)
 risk_history: paper   # or: conservative (history may raise risk, never lower it)
 use_history: true
+method: paper         # or: adaptive (services/intention/adaptive.py; gains, n, risk_history unused)
+adaptive:             # the adaptive method's parameters (samples at the 0.2 s period)
+  confirm_samples: 2      # raw change with the held grip pattern gone: follow after 0.4 s
+  burst_samples: 9        # raw change with the held grip pattern still applied: 1.8 s
+  stop_samples: 1         # a raw stop is followed at once (stopping is always safe)
+  depart_ratio: 0.45      # pattern gone: |(fx,fz) - ref| > 0.45 |ref| ...
+  depart_floor_n: 2.0     # ... and > 2 N
+  reference_rate: 0.5     # per-sample weight of the held pattern's running average

@@ -6,7 +6,8 @@ One sample goes through
    sensors R is evaluated per sensor and the most dangerous (the maximum) is used;
 2. equation (2) for the corrected M', A', R' (``history``); with ``risk_history =
    "conservative"`` the map uses max(R, R') instead of R' (history may raise risk, never lower
-   it: the paper's own Scenario-3 warning that history delays the response to risk);
+   it: the paper's own Scenario-3 warning that history delays the response to risk). With
+   ``method = "adaptive"`` the adaptive method (``adaptive``) corrects them instead;
 3. the behavior map (``behavior_map``), on the corrected values (the behavior) and on the raw
    values (the raw behavior);
 4. misoperation episodes: a maximal run of samples with the same (raw, kept) behavior pair,
@@ -29,6 +30,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from services.intention.adaptive import AdaptiveFilter
 from services.intention.behavior_map import BEHAVIORS, STOP, Behavior, classify, classify_array
 from services.intention.fuzzy import (
     ARM_TABLE,
@@ -249,6 +251,7 @@ class LiveEstimator:
         self._risk = History(params.history_length, params.gain_risk)
         self._history = params.use_history
         self._conservative = params.risk_history == "conservative"
+        self._adaptive = AdaptiveFilter(params.adaptive) if params.method == "adaptive" else None
         self._episodes = EpisodeTracker()
 
     def step(self, inputs: EstimatorInputs | None, stamp_ns: int) -> EstimateResult:
@@ -256,7 +259,11 @@ class LiveEstimator:
         if inputs is None or not inputs.is_finite():
             return self._stale(stamp_ns)
         movement, arm, risk = raw_indices(self._model, inputs)
-        if self._history:
+        if self._history and self._adaptive is not None:
+            movement_c, arm_c, risk_c = self._adaptive.step(
+                movement, arm, risk, inputs.fx_n, inputs.fz_n
+            )
+        elif self._history:
             movement_c = self._movement.correct(movement)
             arm_c = self._arm.correct(arm)
             risk_c = self._risk.correct(risk)
@@ -289,10 +296,12 @@ class LiveEstimator:
         return EstimateResult(stamp_ns, nan, nan, nan, nan, nan, nan, "stop", "stop", True, episode)
 
     def reset_history(self) -> None:
-        """Clear the three history windows to zeros."""
+        """Clear the three history windows to zeros (and the adaptive state)."""
         self._movement.reset()
         self._arm.reset()
         self._risk.reset()
+        if self._adaptive is not None:
+            self._adaptive.reset()
 
     def reset(self) -> None:
         """Back to the initial state: empty history, no open episode."""
@@ -328,6 +337,7 @@ class BatchEstimator:
         self._movement = HistoryArray(params.history_length, params.gain_movement)
         self._arm = HistoryArray(params.history_length, params.gain_arm)
         self._risk = HistoryArray(params.history_length, params.gain_risk)
+        self._adaptive = AdaptiveFilter(params.adaptive) if params.method == "adaptive" else None
 
     def run(self, inputs: BatchInputs) -> BatchResult:
         """Estimate a chunk of consecutive samples, continuing the history of earlier chunks."""
@@ -345,7 +355,11 @@ class BatchEstimator:
             m.arm_table, m.force, inputs.fx_n, inputs.fz_n, m.step, inputs.step_length_mm
         )
         risk = _risk_array(m, inputs.distance_m, inputs.velocity_mps)
-        if self.params.use_history:
+        if self.params.use_history and self._adaptive is not None:
+            movement_c, arm_c, risk_c = self._adaptive.run(
+                movement, arm, risk, inputs.fx_n, inputs.fz_n
+            )
+        elif self.params.use_history:
             movement_c = self._movement.correct(movement)
             arm_c = self._arm.correct(arm)
             risk_c = self._risk.correct(risk)
@@ -365,7 +379,9 @@ class BatchEstimator:
         )
 
     def reset(self) -> None:
-        """Clear the history windows to zeros."""
+        """Clear the history windows to zeros (and the adaptive state)."""
         self._movement.reset()
         self._arm.reset()
         self._risk.reset()
+        if self._adaptive is not None:
+            self._adaptive.reset()

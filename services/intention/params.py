@@ -14,6 +14,11 @@ and at most two of them are non-zero at any value, which the inference exploits.
 
 Gains G_M, G_A, G_R and the history length n are those of equation (2); the paper's values
 are G_M = 1.2, G_A = 1.5, G_R = 1.0 and n = 30 (sections 4 and 5.1).
+
+``method`` chooses what corrects the raw indices: ``paper`` is equation (2) with the fields
+above; ``adaptive`` is this project's change detector (``services.intention.adaptive``, issue
+8) with its own parameters under ``adaptive``. Counts are samples, as the paper's n is (at
+the paper's 0.2 s period, 2 samples = 0.4 s).
 """
 
 from __future__ import annotations
@@ -26,12 +31,65 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 RiskHistory = Literal["paper", "conservative"]
+Method = Literal["paper", "adaptive"]
 
 
 def _strictly_increasing(peaks: tuple[float, ...]) -> tuple[float, ...]:
     if any(b <= a for a, b in pairwise(peaks)):
         raise ValueError(f"peaks must be strictly increasing, got {list(peaks)}")
     return peaks
+
+
+class AdaptiveParams(BaseModel):
+    """Parameters of the adaptive method (``services.intention.adaptive`` states the model)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    confirm_samples: int = Field(
+        default=2,
+        ge=1,
+        le=1000,
+        description=(
+            "Samples of a new raw behavior, with the held grip-force pattern gone, needed to "
+            "follow it (2 = 0.4 s at 5 Hz)"
+        ),
+    )
+    burst_samples: int = Field(
+        default=9,
+        ge=1,
+        le=1000,
+        description=(
+            "Samples of a new raw behavior needed while the grip force still shows the held "
+            "pattern (9 = 1.8 s at 5 Hz: longer than a 1.6 s misoperation)"
+        ),
+    )
+    stop_samples: int = Field(
+        default=1,
+        ge=1,
+        le=1000,
+        description="Samples of a raw stop needed to stop (stopping is always safe)",
+    )
+    depart_ratio: float = Field(
+        default=0.45,
+        gt=0,
+        le=10,
+        description=(
+            "The held pattern is gone when the (fx, fz) force is farther than this fraction "
+            "of the held pattern's magnitude from it"
+        ),
+    )
+    depart_floor_n: float = Field(
+        default=2.0,
+        ge=0,
+        le=100,
+        description="...or farther than this [N], whichever is larger (noise margin)",
+    )
+    reference_rate: float = Field(
+        default=0.5,
+        gt=0,
+        le=1,
+        description="Per-sample weight of the exponential average tracking the held pattern",
+    )
 
 
 class EstimatorParams(BaseModel):
@@ -76,7 +134,20 @@ class EstimatorParams(BaseModel):
     )
     use_history: bool = Field(
         default=True,
-        description="Apply equation (2); false makes the corrected values equal the raw ones",
+        description=(
+            "Apply the history correction (equation (2) or the adaptive method); false makes "
+            "the corrected values equal the raw ones"
+        ),
+    )
+    method: Method = Field(
+        default="paper",
+        description=(
+            "'paper': equation (2); 'adaptive': the change detector of "
+            "services.intention.adaptive (gains, n and risk_history then unused)"
+        ),
+    )
+    adaptive: AdaptiveParams = Field(
+        default_factory=AdaptiveParams, description="Parameters of the adaptive method"
     )
 
     @field_validator("distance_peaks_m", "velocity_peaks_mps", "force_peaks_n", "step_peaks_mm")
