@@ -1,0 +1,229 @@
+"""The methods compared on a campaign, their figures as Markdown tables, and the plots.
+
+Methods, each derived from one base ``EstimatorParams`` (the defaults or ``--config``):
+
+- ``no_history``: the raw indices (the reference for avoid engagement);
+- ``paper``: equation (2) as written, risk included;
+- ``conservative``: equation (2), the map using max(R, R') (history never lowers risk);
+- ``adaptive``: ``services.intention.adaptive``;
+- ``dwell_2`` and ``dwell_9``: the adaptive method with the force cue removed (every sample
+  needs the same 2 or 9 samples), an ablation showing what duration alone can do.
+
+Pure apart from :func:`write_plots`, which renders PNGs with matplotlib (Agg).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from services.intention.params import EstimatorParams
+from services.quality.metrics import MethodScore, avoid_comparison
+
+DEFAULT_METHODS = ("no_history", "paper", "conservative", "adaptive", "dwell_2", "dwell_9")
+BURST_LENGTHS_S = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6)
+SINCE_BINS_S = ((1.0, 2.0), (2.0, 4.0), (4.0, 6.0), (6.0, float("inf")))
+STEADY_S = 6.0  # the paper's n = 30 window at 0.2 s
+
+
+class ReportError(ValueError):
+    """Base of the errors of this module."""
+
+
+class UnknownMethodError(ReportError):
+    """A method name not in ``DEFAULT_METHODS``."""
+
+
+def _dwell(base: EstimatorParams, samples: int) -> EstimatorParams:
+    adaptive = base.adaptive.model_copy(
+        update={"confirm_samples": samples, "burst_samples": samples}
+    )
+    return base.model_copy(update={"method": "adaptive", "adaptive": adaptive})
+
+
+def method_params(name: str, base: EstimatorParams) -> EstimatorParams:
+    """The parameters of method ``name`` derived from ``base``."""
+    on = {"use_history": True}
+    if name == "no_history":
+        return base.model_copy(update={"use_history": False})
+    if name == "paper":
+        return base.model_copy(update={**on, "method": "paper"})
+    if name == "conservative":
+        return base.model_copy(update={**on, "method": "paper", "risk_history": "conservative"})
+    if name == "adaptive":
+        return base.model_copy(update={**on, "method": "adaptive"})
+    if name in ("dwell_2", "dwell_9"):
+        return _dwell(base.model_copy(update=on), int(name.split("_")[1]))
+    raise UnknownMethodError(f"unknown method {name!r}; choose from {', '.join(DEFAULT_METHODS)}")
+
+
+@dataclass(frozen=True, slots=True)
+class Row:
+    """The headline figures of one method."""
+
+    method: str
+    short: tuple[int, int]
+    long: tuple[int, int]
+    short_early: tuple[int, int]
+    short_steady: tuple[int, int]
+    follow_median_s: float
+    follow_p90_s: float
+    follow_p90_driving_s: float
+    not_followed: int
+    avoid_later: tuple[int, int]
+    avoid_lost_m: float
+    episodes: tuple[int, int]
+
+
+def _share(pair: tuple[int, int]) -> str:
+    done, total = pair
+    return "–" if total == 0 else f"{100.0 * done / total:.1f} % ({done}/{total})"
+
+
+def _subset(score: MethodScore, lo_s: float, hi_s: float, steady: bool | None) -> tuple[int, int]:
+    chosen = [
+        b
+        for b in score.bursts
+        if lo_s - 1e-9 <= b.length_s <= hi_s + 1e-9
+        and (steady is None or (b.since_change_s >= STEADY_S) == steady)
+    ]
+    return sum(b.suppressed for b in chosen), len(chosen)
+
+
+def headline(name: str, score: MethodScore, reference: MethodScore) -> Row:
+    """The table row of ``score`` (``reference``: no history, for avoid engagement)."""
+    later, runs, lost = avoid_comparison(score.avoid, reference.avoid)
+    return Row(
+        method=name,
+        short=score.suppression(0.0, 1.0),
+        long=score.suppression(1.1, 1.6),
+        short_early=_subset(score, 0.0, 1.0, steady=False),
+        short_steady=_subset(score, 0.0, 1.0, steady=True),
+        follow_median_s=score.follow_quantile(0.5),
+        follow_p90_s=score.follow_quantile(0.9),
+        follow_p90_driving_s=score.follow_quantile(0.9, driving_only=True),
+        not_followed=score.not_followed(),
+        avoid_later=(later, runs),
+        avoid_lost_m=lost,
+        episodes=(score.episodes, score.episodes_on_bursts),
+    )
+
+
+def summary_table(rows: Sequence[Row]) -> str:
+    """The headline Markdown table."""
+    lines = [
+        "| method | bursts ≤ 1.0 s suppressed | bursts 1.2–1.6 s | ≤ 1.0 s, < 6 s after a change"
+        " | ≤ 1.0 s, steady ≥ 6 s | follow median [s] | follow p90 [s] | p90 move↔arm [s]"
+        " | not followed | avoid later than no history | median distance lost [m]"
+        " | episodes (on bursts) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r.method} | {_share(r.short)} | {_share(r.long)} | {_share(r.short_early)}"
+            f" | {_share(r.short_steady)} | {r.follow_median_s:.1f} | {r.follow_p90_s:.1f}"
+            f" | {r.follow_p90_driving_s:.1f} | {r.not_followed}"
+            f" | {r.avoid_later[0]}/{r.avoid_later[1]} | {r.avoid_lost_m:.2f}"
+            f" | {r.episodes[0]} ({r.episodes[1]}) |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def by_length_table(scores: dict[str, MethodScore]) -> str:
+    """Suppression per burst length, split at 6 s since the last change."""
+    names = list(scores)
+    head = "| burst [s] | " + " | ".join(f"{n}: < 6 s / ≥ 6 s" for n in names) + " |"
+    lines = [head, "|---" * (len(names) + 1) + "|"]
+    for length in BURST_LENGTHS_S:
+        cells = []
+        for name in names:
+            early = _subset(scores[name], length, length, steady=False)
+            steady = _subset(scores[name], length, length, steady=True)
+            cells.append(f"{_pct(early)} / {_pct(steady)}")
+        lines.append(f"| {length:.1f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _pct(pair: tuple[int, int]) -> str:
+    done, total = pair
+    return "–" if total == 0 else f"{100.0 * done / total:.0f} % (n={total})"
+
+
+def since_shares(score: MethodScore, max_length_s: float) -> list[tuple[int, int]]:
+    """Suppression of bursts up to ``max_length_s`` per bin of time since the last change."""
+    shares = []
+    for lo, hi in SINCE_BINS_S:
+        chosen = [
+            b
+            for b in score.bursts
+            if b.length_s <= max_length_s + 1e-9 and lo <= b.since_change_s < hi
+        ]
+        shares.append((sum(b.suppressed for b in chosen), len(chosen)))
+    return shares
+
+
+def by_since_table(scores: dict[str, MethodScore]) -> str:
+    """Suppression of bursts ≤ 1.0 s and of all bursts per bin of time since the change."""
+    names = list(scores)
+    head = "| since change [s] | " + " | ".join(f"{n}: ≤ 1.0 s / all" for n in names) + " |"
+    lines = [head, "|---" * (len(names) + 1) + "|"]
+    short = {n: since_shares(scores[n], 1.0) for n in names}
+    every = {n: since_shares(scores[n], float("inf")) for n in names}
+    for k, (lo, hi) in enumerate(SINCE_BINS_S):
+        label = f"{lo:.0f}–{hi:.0f}" if hi != float("inf") else f"≥ {lo:.0f}"
+        cells = [f"{_pct(short[n][k])} / {_pct(every[n][k])}" for n in names]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_plots(scores: dict[str, MethodScore], directory: Path) -> list[Path]:
+    """Suppression by length, by time since change, and the follow-delay CDF, as PNGs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, score in scores.items():
+        shares = [score.suppression(length, length) for length in BURST_LENGTHS_S]
+        ax.plot(BURST_LENGTHS_S, [100.0 * d / max(t, 1) for d, t in shares], "o-", label=name)
+    ax.set(xlabel="burst length [s]", ylabel="suppressed [%]", ylim=(-3, 103))
+    ax.set_title("Misoperation bursts suppressed, by length")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    paths.append(_save(fig, directory / "quality_suppression_length.png"))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    centres = [1.5, 3.0, 5.0, 7.0]
+    for name, score in scores.items():
+        shares = since_shares(score, 1.0)
+        ax.plot(centres, [100.0 * d / max(t, 1) for d, t in shares], "o-", label=name)
+    ax.set_xticks(centres, ["1–2", "2–4", "4–6", "≥ 6"])
+    ax.set(xlabel="time since the last genuine change [s]", ylabel="suppressed [%]")
+    ax.set_title("Bursts ≤ 1.0 s suppressed, by time since the last change")
+    ax.set_ylim(-3, 103)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    paths.append(_save(fig, directory / "quality_suppression_since.png"))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, score in scores.items():
+        delays = np.sort([np.inf if f.delay_s is None else f.delay_s for f in score.follows])
+        share = np.arange(1, delays.shape[0] + 1) / max(delays.shape[0], 1)
+        ax.step(delays, 100.0 * share, where="post", label=name)
+    ax.set(xlabel="follow delay [s]", ylabel="changes followed [%]", xlim=(0, 4))
+    ax.set_title("Genuine changes followed (new behavior held 1 s)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    paths.append(_save(fig, directory / "quality_follow_delay.png"))
+    return paths
+
+
+def _save(fig: object, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # type: ignore[attr-defined]
+    plt.close(fig)  # type: ignore[arg-type]
+    return path
