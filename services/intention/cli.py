@@ -1,7 +1,7 @@
 """``lfr estimate`` and ``lfr plot``: the estimator over files (issue 3's CLI contract).
 
     lfr estimate INPUT --output OUTPUT [--config FILE] [--no-history]
-                 [--risk-history paper|conservative]
+                 [--risk-history paper|conservative] [--method paper|adaptive]
     lfr plot INPUT --output FILE.png [--axes movement,arm|movement,risk] [--config FILE]
 
 INPUT is a CSV as described in ``csv_io`` or, as a convenience, a scenario YAML from
@@ -57,6 +57,8 @@ def params_from_args(args: argparse.Namespace) -> EstimatorParams:
         update["use_history"] = False
     if getattr(args, "risk_history", None) is not None:
         update["risk_history"] = args.risk_history
+    if getattr(args, "method", None) is not None:
+        update["method"] = args.method
     return params.model_copy(update=update) if update else params
 
 
@@ -163,6 +165,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "--risk-history",
         choices=("paper", "conservative"),
         help="history on risk: as in the paper, or never lowering risk",
+    )
+    est.add_argument(
+        "--method",
+        choices=("paper", "adaptive"),
+        help="history correction: equation (2) (default) or the adaptive method (issue 8)",
     )
     est.set_defaults(func=run_estimate)
     plot = subparsers.add_parser(
