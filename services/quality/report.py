@@ -25,6 +25,8 @@ DEFAULT_METHODS = ("no_history", "paper", "conservative", "adaptive", "dwell_2",
 BURST_LENGTHS_S = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6)
 SINCE_BINS_S = ((1.0, 2.0), (2.0, 4.0), (4.0, 6.0), (6.0, float("inf")))
 STEADY_S = 6.0  # the paper's n = 30 window at 0.2 s
+# conservative differs from paper only in risk, so its suppression curves lie on paper's.
+_STYLE = {"conservative": "s--", "dwell_2": "^:", "dwell_9": "v:"}
 
 
 class ReportError(ValueError):
@@ -190,7 +192,8 @@ def write_plots(scores: dict[str, MethodScore], directory: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, score in scores.items():
         shares = [score.suppression(length, length) for length in BURST_LENGTHS_S]
-        ax.plot(BURST_LENGTHS_S, [100.0 * d / max(t, 1) for d, t in shares], "o-", label=name)
+        values = [100.0 * d / max(t, 1) for d, t in shares]
+        ax.plot(BURST_LENGTHS_S, values, _STYLE.get(name, "o-"), label=name)
     ax.set(xlabel="burst length [s]", ylabel="suppressed [%]", ylim=(-3, 103))
     ax.set_title("Misoperation bursts suppressed, by length")
     ax.grid(alpha=0.3)
@@ -200,7 +203,8 @@ def write_plots(scores: dict[str, MethodScore], directory: Path) -> list[Path]:
     centres = [1.5, 3.0, 5.0, 7.0]
     for name, score in scores.items():
         shares = since_shares(score, 1.0)
-        ax.plot(centres, [100.0 * d / max(t, 1) for d, t in shares], "o-", label=name)
+        values = [100.0 * d / max(t, 1) for d, t in shares]
+        ax.plot(centres, values, _STYLE.get(name, "o-"), label=name)
     ax.set_xticks(centres, ["1–2", "2–4", "4–6", "≥ 6"])
     ax.set(xlabel="time since the last genuine change [s]", ylabel="suppressed [%]")
     ax.set_title("Bursts ≤ 1.0 s suppressed, by time since the last change")
