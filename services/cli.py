@@ -19,6 +19,7 @@ COMMAND_MODULES = (
     "services.vision.cli",
     "services.recorder.cli",
     "services.replay.cli",
+    "services.quality.cli",
 )
 
 

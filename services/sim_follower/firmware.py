@@ -78,10 +78,18 @@ class Control:
 class Firmware:
     """The follower's command handling, watchdog and telemetry schedule."""
 
-    def __init__(self, telemetry_hz: float = DEFAULT_TELEMETRY_HZ) -> None:
+    def __init__(
+        self, telemetry_hz: float = DEFAULT_TELEMETRY_HZ, check_period_ns: int = 0
+    ) -> None:
         if telemetry_hz <= 0:
             raise FirmwareError(f"telemetry_hz={telemetry_hz!r} must be positive")
+        if not 0 <= check_period_ns < WATCHDOG_TIMEOUT_NS:
+            raise FirmwareError(f"check_period_ns={check_period_ns!r} out of range")
         self.telemetry_hz = telemetry_hz
+        # The watchdog is checked once per control period, so it trips at the last check
+        # before the 250 ms mark rather than the first one after it: the motors are never
+        # driven on a command older than 250 ms.
+        self.check_period_ns = check_period_ns
         self.boot_ns = 0
         self.commands_received = 0  # valid MOTION_COMMANDs over every boot (for ground truth)
         self._reset(0)
@@ -148,9 +156,9 @@ class Firmware:
         self.targets = STOPPED
 
     def watchdog_tripped(self, now_ns: int) -> bool:
-        """No valid MOTION_COMMAND in the last 250 ms (or none since boot)."""
+        """No valid MOTION_COMMAND for 250 ms by the next check (or none since boot)."""
         last = self.last_command_ns
-        return last is None or now_ns - last >= WATCHDOG_TIMEOUT_NS
+        return last is None or now_ns + self.check_period_ns - last >= WATCHDOG_TIMEOUT_NS
 
     def control(self, now_ns: int) -> Control:
         """Motor targets for the step starting at ``now_ns``, after the watchdog check."""

@@ -189,7 +189,9 @@ def make_simulator(settings: SimFollowerSettings, scenario: Scenario, start_ns: 
     world = scenario.world if scenario.world is not None else World()
     period = scenario.duration_s if scenario.loop else None
     rng = np.random.default_rng(settings.seed)
-    return Simulator(world, settings.sim, rng, start_ns=start_ns, period_s=period)
+    # The firmware checks its watchdog once per world step.
+    params = settings.sim.model_copy(update={"control_period_s": 1.0 / settings.step_hz})
+    return Simulator(world, params, rng, start_ns=start_ns, period_s=period)
 
 
 def serve(settings: SimFollowerSettings, bus: Bus, stop: threading.Event) -> None:

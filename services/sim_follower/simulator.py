@@ -62,6 +62,9 @@ class SimParams(BaseModel):
     telemetry_hz: float = Field(
         default=DEFAULT_TELEMETRY_HZ, gt=0, le=200, description="TELEMETRY rate [Hz]"
     )
+    control_period_s: float = Field(
+        default=0.0, ge=0, lt=0.25, description="Firmware watchdog check period [s] (0: exact)"
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,7 +107,7 @@ class Simulator:
         self.start_ns = start_ns
         self.period_ns = None if period_s is None else round(period_s * _NS_PER_S)
         self.segments = static_segments(world)
-        self.firmware = Firmware(params.telemetry_hz)
+        self.firmware = Firmware(params.telemetry_hz, round(params.control_period_s * _NS_PER_S))
         self.firmware.boot(start_ns)  # powered on at the start; nobody listens to this READY
         self.robot = RobotState(_start_pose(world))
         self.contacts: frozenset[str] = frozenset()

@@ -101,47 +101,48 @@ def test_sim_profile_messages_flow_and_validate(sim: Bus, compose: Compose) -> N
     assert set(SERVICES) <= alive, f"liveliness tokens: {sorted(alive)}"
 
 
-def _truths(bus: Bus, seconds: float) -> list[SimTruth]:
-    inbox = bus.subscribe(SIM_TRUTH, capacity=100_000)
-    out: list[SimTruth] = []
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        bus.wait(0.2)
-        out += [r.msg for r in inbox.poll()]
-    bus.unsubscribe(inbox)
-    return out
-
-
 def _moving(truth: SimTruth) -> bool:
     return abs(truth.left_wheel_mps) + abs(truth.right_wheel_mps) > 0.02
 
 
-def _wait_until_moving(bus: Bus, timeout_s: float = 60.0) -> None:
-    inbox = bus.subscribe(SIM_TRUTH, capacity=1000)
+def _poll_for(inbox, seconds: float, bus: Bus) -> list[SimTruth]:  # type: ignore[no-untyped-def]
+    out: list[SimTruth] = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        bus.wait(0.1)
+        out += [r.msg for r in inbox.poll()]
+    return out
+
+
+def _wait_until_moving(inbox, bus: Bus, timeout_s: float = 60.0) -> None:  # type: ignore[no-untyped-def]
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
-        bus.wait(0.2)
+        bus.wait(0.1)
         if any(_moving(r.msg) for r in inbox.poll()):
-            bus.unsubscribe(inbox)
             return
     raise AssertionError("the simulated follower never moved in the sim scenario")
 
 
 @pytest.mark.parametrize("victim", ["motion", "gateway"])
 def test_killing_the_command_path_stops_the_wheels(sim: Bus, compose: Compose, victim: str) -> None:
-    _wait_until_moving(sim)
+    inbox = sim.subscribe(SIM_TRUTH, capacity=100_000)
+    _wait_until_moving(inbox, sim)
     compose.kill(victim)
-    truths = _truths(sim, 3.0)
+    truths = [t for t in _poll_for(inbox, 3.0, sim) if t.last_command_age_s is not None]
     assert truths, "no ground truth after the kill"
     # Every observation with no valid command for longer than the watchdog (plus the
     # observation slack) must show the wheels stopped.
-    late = [t for t in truths if (t.last_command_age_s or 0.0) > WATCHDOG_S + SLACK_S]
+    late = [t for t in truths if t.last_command_age_s > WATCHDOG_S + SLACK_S]
     assert late, "commands kept arriving after the kill"
     rolling = [t for t in late if _moving(t)]
     assert not rolling, (
         f"wheels still turning {rolling[0].last_command_age_s:.3f} s after the last command"
     )
-    first_stop = min(t.last_command_age_s or 0.0 for t in truths if not _moving(t))
+    # Stop time: from the last valid command the follower received to the first still
+    # observation after it.
+    last_command_ns = max(t.header.stamp_ns - round(t.last_command_age_s * 1e9) for t in truths)
+    still = [t for t in truths if t.header.stamp_ns > last_command_ns and not _moving(t)]
+    first_stop = (min(t.header.stamp_ns for t in still) - last_command_ns) / 1e9
     print(
         f"\n{victim} killed: wheels stopped {first_stop * 1000:.0f} ms after the last valid command"
     )
