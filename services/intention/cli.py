@@ -9,6 +9,19 @@ config/scenarios/ (played at the paper's 0.2 s period with its seeded noise). ``
 also accepts the output CSV of ``lfr estimate`` (raw columns = without history, corrected
 columns = with history).
 
+An MCAP recording (``.mcap``) is also an INPUT of both commands:
+
+    lfr estimate REC.mcap --output OUT.csv|OUT.mcap [--robot ID] [--sample-at auto|estimates|grid]
+                 [--rate-hz HZ] [--max-input-age-s S] [--no-align]   (+ the estimator options)
+    lfr plot REC.mcap --output FILE.png [--robot ID]                  (+ the plot options)
+
+Its leader/force, leader/step_length and follower/obstacle are sampled as the live intention
+service samples them (``mcap_source``: at the recorded estimates' instants by default, else on
+a grid at the rate). OUT.csv has the columns above with ``t`` = seconds since the first sample
+(stale samples: ``nan`` indices, ``stop``); OUT.mcap holds ``intention/estimate`` and
+``intention/misoperation`` under the recording's robot prefix. Unset sampling options come from
+the recording's ``config/intention`` metadata, else the service defaults.
+
 Exit codes: 0 success; 2 bad input, bad config or usage (message names the row and column
 for a bad cell; no output file is left behind); 1 when the output cannot be written.
 The output is written to a temporary file beside OUTPUT and renamed over it on success.
@@ -23,8 +36,12 @@ import sys
 import tempfile
 from collections.abc import Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
-from contextlib import ExitStack
+from contextlib import ExitStack, contextmanager
+from itertools import islice
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from services.intention.csv_io import (
     DEFAULT_CHUNK_ROWS,
@@ -38,7 +55,13 @@ from services.intention.params import EstimatorParams, ParamsError, load_params
 from services.intention.sources import InputChunk, scenario_chunks
 from services.scenario import ScenarioError, load_scenario
 
+if TYPE_CHECKING:  # mcap_source (pydantic models, mcap) is loaded only for MCAP inputs
+    from services.intention.mcap_source import RecordingSampler, Sampling
+
 SCENARIO_SUFFIXES = (".yaml", ".yml")
+MCAP_SUFFIX = ".mcap"
+# Options that only mean something for an MCAP input (argparse dest names).
+MCAP_OPTIONS = ("robot", "sample_at", "rate_hz", "max_input_age_s", "no_align")
 CHUNK_ROWS = DEFAULT_CHUNK_ROWS  # rows per chunk: bounds memory, amortises numpy overhead
 # Mirrors services.intention.plot.AXES_CHOICES; plot (and matplotlib, ~0.5 s of imports) is
 # loaded only by ``lfr plot`` so that ``lfr estimate`` starts fast.
@@ -114,6 +137,115 @@ def _done(text: str) -> Future[str]:
     return future
 
 
+class RecordingInputError(ValueError):
+    """A recording that cannot be re-estimated (wraps mcap_source's errors, loaded lazily)."""
+
+
+def is_mcap(path: Path) -> bool:
+    return path.suffix.lower() == MCAP_SUFFIX
+
+
+def sampling_from_args(args: argparse.Namespace) -> Sampling:
+    """The MCAP sampling options; unset ones come from the recording (see mcap_source)."""
+    from services.intention.mcap_source import McapSourceError, Sampling
+
+    try:
+        return Sampling(
+            rate_hz=getattr(args, "rate_hz", None),
+            max_input_age_s=getattr(args, "max_input_age_s", None),
+            sample_at=getattr(args, "sample_at", None) or "auto",
+            align=not getattr(args, "no_align", False),
+            robot_id=getattr(args, "robot", None),
+        )
+    except McapSourceError as exc:
+        raise RecordingInputError(str(exc)) from exc
+
+
+def _mcap_misuse(args: argparse.Namespace, source: Path, output: Path) -> str:
+    """Why these options and files cannot go together, or empty."""
+    if is_mcap(source):
+        return ""
+    given = [f"--{name.replace('_', '-')}" for name in MCAP_OPTIONS
+             if getattr(args, name, None) not in (None, False)]
+    if given:
+        return f"{', '.join(given)}: only for an MCAP input"
+    if is_mcap(output):
+        return "MCAP output needs an MCAP input (the recording gives the robot prefix)"
+    return ""
+
+
+@contextmanager
+def open_recording(source: Path, sampling: Sampling) -> Iterator[RecordingSampler]:
+    """A sampler over the recording; its errors (also while iterating) as RecordingInputError."""
+    from services.intention.mcap_source import McapSourceError, RecordingSampler
+
+    with source.open("rb") as stream:
+        try:
+            yield RecordingSampler(stream, sampling)
+        except McapSourceError as exc:
+            raise RecordingInputError(str(exc)) from exc
+
+
+def _write_recording_csv(source: Path, output: Path, params: EstimatorParams,
+                         sampling: Sampling) -> int:
+    from services.intention.mcap_source import batch_result, reestimate
+
+    with open_recording(source, sampling) as sampler, output.open("w", encoding="utf-8") as out:
+        out.write(OUTPUT_HEADER + "\n")
+        estimated, first_ns = reestimate(sampler, params), 0
+        while batch := list(islice(estimated, CHUNK_ROWS)):
+            first_ns = first_ns or batch[0].sample.now_ns
+            stamps = np.array([e.sample.now_ns for e in batch], dtype=np.int64)
+            result = batch_result([e.result for e in batch])
+            out.write(format_rows((stamps - first_ns) / 1e9, result))
+        return sampler.stats.samples
+
+
+def _write_recording_mcap(source: Path, output: Path, params: EstimatorParams,
+                          sampling: Sampling) -> int:
+    """Through McapSink into a private directory beside ``output``, then moved onto it."""
+    import dataclasses
+    import json
+
+    from schemas.messages import IntentionEstimate, MisoperationEpisode
+    from services.intention.mcap_source import output_messages, reestimate
+    from services.recorder.sink import McapSink, SchemaSpec, SinkParams
+    from services.recorder.wire import flatten
+
+    schemas = {m.__name__: SchemaSpec(m.__name__, json.dumps(m.model_json_schema()))
+               for m in (IntentionEstimate, MisoperationEpisode)}
+    with open_recording(source, sampling) as sampler, tempfile.TemporaryDirectory(
+        prefix=f".{output.name}.", dir=output.parent
+    ) as tmp:
+        meta = {"source": source.name, "estimator": params.model_dump(mode="json"),
+                "sampling": dataclasses.asdict(sampler.resolved)}
+        # Offline there is no crash window to bound: chunks close by size or each minute.
+        sink = McapSink(SinkParams(directory=Path(tmp), label="estimate",
+                                   chunk_max_age_ns=60_000_000_000),
+                        {"lfr-estimate": flatten(meta)})
+        try:
+            for item in output_messages(reestimate(sampler, params), sampler.resolved.robot_id):
+                sink.write(item.key, item.message.model_dump_json().encode(),
+                           log_time_ns=item.time_ns, publish_time_ns=item.time_ns,
+                           sequence=item.message.header.seq,
+                           schema=schemas[type(item.message).__name__])
+        finally:
+            sink.close()
+        if not sink.stats.files:
+            raise RecordingInputError("no samples in the recording: nothing to write")
+        os.replace(sink.stats.files[0], output)
+        return sampler.stats.samples
+
+
+def _write_any(source: Path, tmp: Path, output: Path, params: EstimatorParams,
+               args: argparse.Namespace) -> int:
+    if not is_mcap(source):
+        return _write_estimates(source, tmp, params)
+    if is_mcap(output):
+        return _write_recording_mcap(source, tmp, params, sampling_from_args(args))
+    return _write_recording_csv(source, tmp, params, sampling_from_args(args))
+
+
 def run_estimate(args: argparse.Namespace) -> int:
     """Handler of ``lfr estimate``."""
     try:
@@ -123,6 +255,9 @@ def run_estimate(args: argparse.Namespace) -> int:
     source, output = Path(args.input), Path(args.output)
     if not source.is_file():
         return fail("estimate", f"{source}: no such input file", 2)
+    misuse = _mcap_misuse(args, source, output)
+    if misuse:
+        return fail("estimate", misuse, 2)
     directory = output.parent if str(output.parent) else Path(".")
     try:
         fd, tmp_name = tempfile.mkstemp(prefix=f".{output.name}.", suffix=".tmp", dir=directory)
@@ -131,9 +266,9 @@ def run_estimate(args: argparse.Namespace) -> int:
     os.close(fd)
     tmp = Path(tmp_name)
     try:
-        rows = _write_estimates(source, tmp, params)
+        rows = _write_any(source, tmp, output, params, args)
         os.replace(tmp, output)
-    except (CsvError, ScenarioError, UnicodeDecodeError) as exc:
+    except (CsvError, ScenarioError, UnicodeDecodeError, RecordingInputError) as exc:
         return fail("estimate", f"{source}: {exc}", 2)
     except OSError as exc:
         return fail("estimate", str(exc), 1)
@@ -150,6 +285,26 @@ def run_plot(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def add_recording_options(parser: argparse.ArgumentParser) -> None:
+    """``lfr estimate``'s options for an MCAP input (see mcap_source for their meaning)."""
+    group = parser.add_argument_group("MCAP input")
+    group.add_argument("--robot", help="robot id (default: the only one recorded)")
+    group.add_argument(
+        "--sample-at",
+        choices=("auto", "estimates", "grid"),
+        help="sample instants: the recorded estimates' (auto when present) or a grid at --rate-hz",
+    )
+    group.add_argument("--rate-hz", type=float, help="grid rate [Hz] (default: recording's, 5)")
+    group.add_argument(
+        "--max-input-age-s", type=float, help="stale limit [s] (default: recording's, 0.5)"
+    )
+    group.add_argument(
+        "--no-align",
+        action="store_true",
+        help="at recorded estimates, pick inputs by log time, not by the stamps they name",
+    )
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """Add the ``estimate`` and ``plot`` subcommands to the ``lfr`` parser."""
     est = subparsers.add_parser(
@@ -157,8 +312,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="estimate operating intention over a CSV file",
         description="Run the intention estimator over INPUT and write one row per sample.",
     )
-    est.add_argument("input", help="input CSV (t,fx,fy,fz,step_length,distance,velocity)")
-    est.add_argument("--output", required=True, help="output CSV")
+    est.add_argument(
+        "input", help="input CSV (t,fx,fy,fz,step_length,distance,velocity) or MCAP recording"
+    )
+    est.add_argument("--output", required=True, help="output CSV (or .mcap for an MCAP input)")
     est.add_argument("--config", help="estimator YAML (default: built-in defaults)")
     est.add_argument("--no-history", action="store_true", help="do not apply equation (2)")
     est.add_argument(
@@ -171,13 +328,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         choices=("paper", "adaptive"),
         help="history correction: equation (2) (default) or the adaptive method (issue 8)",
     )
+    add_recording_options(est)
     est.set_defaults(func=run_estimate)
     plot = subparsers.add_parser(
         "plot",
         help="plot the estimate locus on the behavior map",
         description="Draw the locus without and with history side by side as a PNG.",
     )
-    plot.add_argument("input", help="input CSV, lfr estimate output CSV, or scenario YAML")
+    plot.add_argument(
+        "input", help="input CSV, lfr estimate output CSV, scenario YAML or MCAP recording"
+    )
     plot.add_argument("--output", required=True, help="PNG file to write")
     plot.add_argument(
         "--axes",
@@ -192,6 +352,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="history on risk for the with-history panel",
     )
     plot.add_argument("--title", help="figure title (default: the input file name)")
+    plot.add_argument("--robot", help="MCAP input: robot id (default: the only one recorded)")
     plot.set_defaults(func=run_plot)
 
 

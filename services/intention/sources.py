@@ -1,7 +1,9 @@
 """Where batch inputs come from: chunks of consecutive samples with their times.
 
 The engine (``BatchEstimator``) only sees ``InputChunk``s, so each input format is a separate
-reader producing them: CSV in ``csv_io``, scripted scenarios here, MCAP later.
+reader producing them: CSV in ``csv_io``, scripted scenarios here. MCAP recordings are not
+chunks of consecutive samples but input streams to be sampled as the live service samples them,
+with stale stops that reset the history; ``mcap_source`` does that, per sample.
 """
 
 from __future__ import annotations
