@@ -16,6 +16,7 @@ port is closed and reopened with back-off, the link status saying why.
 from __future__ import annotations
 
 import logging
+import socket
 import threading
 from dataclasses import dataclass, field
 from typing import cast
@@ -122,6 +123,18 @@ def obstacle_readings(est: tuple[ob.SensorEstimate, ...]) -> tuple[ObstacleReadi
     )
 
 
+def _no_delay(port: serial.SerialBase) -> None:
+    """Turn Nagle off on a ``socket://`` port (the simulator; a tty has no such thing).
+
+    Nagle holds a small write until the previous one is acknowledged, and the follower's own
+    TELEMETRY stream puts the receiver into delayed-ACK mode, so without this a command can
+    wait ~10-40 ms on loopback. pyserial offers no option for it, hence its ``_socket``.
+    """
+    sock = getattr(port, "_socket", None)
+    if isinstance(sock, socket.socket):
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+
+
 @dataclass
 class _Gateway:
     """The shell's mutable holder: the port, the codec and the pure states."""
@@ -155,6 +168,7 @@ class _Gateway:
             self.link = lk.on_open_failed(self.link, now, s.link, f"open failed: {exc}")
             self.publish_status(now)
             return
+        _no_delay(self.port)
         self.decoder = pr.Decoder()
         self.tracker = ob.ObstacleTracker()
         self.link = lk.on_opened(self.link, now)
