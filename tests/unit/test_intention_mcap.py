@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,12 +27,14 @@ from schemas.topics import ESTIMATE, FORCE, MISOPERATION, OBSTACLE, STEP_LENGTH
 from services.intention.cli import main
 from services.intention.csv_io import OUTPUT_HEADER
 from services.intention.estimator import LiveEstimator
-from services.intention.inputs import gather
+from services.intention.inputs import Gathered, gather
 from services.intention.mcap_source import (
     ALIGN_LAG_NS,
+    Estimated,
     NotIndexedError,
     RecordingSampler,
     RobotChoiceError,
+    Sample,
     Sampling,
     SamplingError,
     reestimate,
@@ -95,7 +98,7 @@ def write(path: Path, events: list[Event], metadata: dict[str, dict[str, str]] |
     return path
 
 
-def samples_of(path: Path, sampling: Sampling) -> tuple[list, RecordingSampler]:
+def samples_of(path: Path, sampling: Sampling) -> tuple[list[Sample], RecordingSampler]:
     with path.open("rb") as stream:
         sampler = RecordingSampler(stream, sampling)
         return list(sampler), sampler
@@ -191,8 +194,8 @@ def by_stamp(stream: list[tuple[int, int, Message | None]], stamp: int, until_ns
     return found
 
 
-def reference(session: Session, instants: list[tuple[int, int, IntentionEstimate | None]],
-              age_s: float, align: bool) -> list:
+def reference(session: Session, instants: Sequence[tuple[int, int, IntentionEstimate | None]],
+              age_s: float, align: bool) -> list[Gathered]:
     out = []
     for now, log_e, recorded in instants:
         picked = []
@@ -305,7 +308,7 @@ def test_robot_choice_metadata_defaults_and_bad_files(tmp_path: Path) -> None:
 # --- the CLI ----------------------------------------------------------------------------
 
 
-def session_file(tmp_path: Path) -> tuple[Path, list]:
+def session_file(tmp_path: Path) -> tuple[Path, list[Estimated]]:
     session = random_session(11)
     path = write(tmp_path / "rec.mcap", session.events)
     got, _ = samples_of(path, Sampling(max_input_age_s=0.3))
