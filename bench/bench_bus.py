@@ -35,7 +35,13 @@ def _pair() -> tuple[Bus, Bus]:
 
 def _sample(pub) -> ForceSample:  # type: ignore[no-untyped-def]
     return ForceSample(
-        header=pub.header(), fx_n=1.5, fy_n=-0.25, fz_n=3.0, mx_nm=0.01, my_nm=0.0, mz_nm=0.02,
+        header=pub.header(),
+        fx_n=1.5,
+        fy_n=-0.25,
+        fz_n=3.0,
+        mx_nm=0.01,
+        my_nm=0.0,
+        mz_nm=0.02,
         valid=True,
     )
 
@@ -58,9 +64,11 @@ def bare_hops(a: Bus, b: Bus, count: int) -> list[float]:
     arrived = threading.Event()
     sub = b.session.declare_subscriber(key, lambda s: (s.payload.to_bytes(), arrived.set()))
     zpub = a.session.declare_publisher(key, encoding=zenoh.Encoding.APPLICATION_JSON)
-    payload = ForceSample.model_validate_json(
-        _sample(a.publisher(FORCE)).model_dump_json()
-    ).model_dump_json().encode()
+    payload = (
+        ForceSample.model_validate_json(_sample(a.publisher(FORCE)).model_dump_json())
+        .model_dump_json()
+        .encode()
+    )
     time.sleep(0.5)
     out = []
     for _ in range(count):
@@ -93,7 +101,8 @@ def main() -> None:
     print(f"bare zenoh hop: p50 {bare_p50:7.1f} us  p99 {q(bare_us):7.1f} us  (n={len(bare_us)})")
     print(f"bus hop       : p50 {bus_p50:7.1f} us  p99 {q(bus_us):7.1f} us  (n={len(bus_us)})")
     ratio = bus_p50 / bare_p50
-    print(f"ratio bus/bare at the median: {ratio:.2f} (target <= 1.5): {'OK' if ratio <= 1.5 else 'MISSED'}")
+    verdict = "OK" if ratio <= 1.5 else "MISSED"
+    print(f"ratio bus/bare at the median: {ratio:.2f} (target <= 1.5): {verdict}")
 
 
 if __name__ == "__main__":
