@@ -1,0 +1,286 @@
+"""End-to-end latency: a force sample from leader_sensor to the command bytes out of the gateway.
+
+Every service runs in its own process on loopback (sim_leptrino at 1.2 kHz, leader_sensor,
+vision, intention, motion, gateway); this process is the follower (a TCP server speaking
+docs/protocol.md: READY, telemetry at 30 Hz, and a receive time stamp on every MOTION frame)
+and a subscriber to leader/force and motion/command. One clock (the host's) stamps all.
+
+What "from a force sample to the command's bytes" means here. Motion does not react to a
+force sample: it computes a command every 20 ms (50 Hz) from the newest force it holds, and
+intention (5 Hz) only changes the behavior. So three figures, per MOTION frame written:
+
+* ``path``: the latency the messages themselves add, force hop + command path:
+  (subscriber receive − force stamp) for the newest force published before the motion tick,
+  plus (bytes at the follower − command stamp). Two zenoh hops and one serial (TCP) hop —
+  what the bare chain below measures with zero work per hop. The force stamp is leader_sensor's
+  serial-read time, so decoding, zeroing and publishing are inside it.
+* ``age``: bytes at the follower − stamp of the newest force published before the motion tick:
+  how old the force a command was computed from is when its bytes leave; adds the 1.2 kHz
+  sampling phase (0–0.83 ms) to ``path``.
+* ``reaction``: for each force sample, bytes of the first command after it − its stamp: how
+  long a force change takes to reach the wire. Dominated by the 50 Hz tick (0–20 ms).
+
+The bare chain: three processes, source → relay → relay → TCP → this process, publishing a
+payload of the same size at 1.2 kHz with raw zenoh (a FIFO subscriber and a put per sample,
+no validation), measured in the same run.
+
+    python bench/bench_e2e_latency.py [--seconds 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+import uuid
+
+import numpy as np
+import zenoh
+
+from schemas.topics import FORCE, MOTION_COMMAND
+from services.common.bus import Bus, zenoh_config
+from services.common.settings import ZenohSettings
+from services.common.sim_cmd import stop_all
+from services.gateway import protocol as pr
+
+
+def free_tcp_port() -> int:
+    """A loopback TCP port nobody listens on right now."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+PIPELINE = ("services.leader_sensor.sim_device", "services.leader_sensor", "services.vision",
+            "services.intention", "services.motion", "services.gateway")  # fmt: skip
+PAYLOAD_BYTES = 330  # a ForceSample's JSON
+
+
+class Follower:
+    """TCP server on the gateway's port URL: READY, telemetry, MOTION frame arrival times."""
+
+    def __init__(self) -> None:
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.port = self.server.getsockname()[1]
+        self.motion_ns: list[int] = []
+        self.stop = threading.Event()
+        threading.Thread(target=self._run, daemon=True).start()
+
+    def _run(self) -> None:
+        self.server.settimeout(0.1)
+        while not self.stop.is_set():
+            try:
+                conn, _ = self.server.accept()
+            except TimeoutError:
+                continue
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self._serve(conn)
+
+    def _serve(self, conn: socket.socket) -> None:
+        dec, seq, next_tm = pr.Decoder(), 0, time.monotonic()
+        conn.settimeout(0.002)
+        conn.sendall(b"\x00" + pr.encode(pr.ReadyFrame(), seq))
+        while not self.stop.is_set():
+            try:
+                data = conn.recv(4096)
+            except TimeoutError:
+                data = None
+            if data == b"":
+                return
+            t = time.time_ns()
+            for d in dec.feed(data) if data else ():
+                if isinstance(d.frame, pr.MotionFrame):
+                    self.motion_ns.append(t)
+            if time.monotonic() >= next_tm:  # 30 Hz telemetry keeps the link up
+                next_tm += 1 / 30
+                seq = pr.next_seq(seq)
+                tm = pr.TelemetryFrame((2000, 2000, 2000, 2000), (0, 0, 0, 0), 0.0, 0.0, 0.0,
+                                       0.0, pr.OutriggerState.RETRACTED, pr.Fault(0),
+                                       int(time.monotonic() * 1000) % 2**32, 0)  # fmt: skip
+                conn.sendall(pr.encode(tm, seq))
+
+
+def pipeline_env(endpoint: str, robot_id: str, follower_port: int) -> dict[str, str]:
+    leptrino, control = free_tcp_port(), free_tcp_port()
+    env = dict(os.environ)
+    env.update(LFR_ROBOT_ID=robot_id, LFR_ZENOH__MODE="peer", LFR_LOG_LEVEL="WARNING",
+               LFR_ZENOH__CONNECT=f'["{endpoint}"]', SIM_LEPTRINO_PORT=str(leptrino),
+               SIM_LEPTRINO_CONTROL_PORT=str(control),
+               LEADER_SENSOR_PORT=f"socket://127.0.0.1:{leptrino}", VISION_SOURCE="sim:",
+               GATEWAY_PORT_URL=f"socket://127.0.0.1:{follower_port}")  # fmt: skip
+    return env
+
+
+def spawn(args: list[str], env: dict[str, str]) -> subprocess.Popen[bytes]:
+    proc = subprocess.Popen([sys.executable, *args], env=env)
+    time.sleep(0.3)
+    return proc
+
+
+def run_pipeline(seconds: float, warmup_s: float) -> dict[str, np.ndarray]:
+    endpoint, robot_id = f"tcp/127.0.0.1:{free_tcp_port()}", "lat" + uuid.uuid4().hex[:6]
+    hub = Bus.open(ZenohSettings(mode="peer", connect=(), listen=(endpoint,)), robot_id, "bench")
+    follower = Follower()
+    env = pipeline_env(endpoint, robot_id, follower.port)
+    children = [spawn(["-m", m], env) for m in PIPELINE]
+    forces = hub.subscribe(FORCE, capacity=1_000_000)
+    commands = hub.subscribe(MOTION_COMMAND, capacity=100_000)
+    f_stamp: list[int] = []
+    f_recv: list[int] = []
+    c_stamp: list[int] = []
+    try:
+        time.sleep(warmup_s)
+        forces.poll(), commands.poll()
+        follower.motion_ns.clear()
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            hub.wait(0.05)
+            for r in forces.poll():
+                f_stamp.append(r.msg.header.stamp_ns)
+                f_recv.append(r.recv_ns)
+            c_stamp += [r.msg.header.stamp_ns for r in commands.poll()]
+        written = list(follower.motion_ns)
+    finally:
+        follower.stop.set()
+        stop_all(children)
+        hub.close()
+    return figures(np.array(f_stamp), np.array(f_recv), np.array(c_stamp), np.array(written))
+
+
+def figures(f_stamp: np.ndarray, f_recv: np.ndarray, c_stamp: np.ndarray,
+            written: np.ndarray) -> dict[str, np.ndarray]:  # fmt: skip
+    if len(f_stamp) < 100 or len(c_stamp) < 10 or len(written) < 10:
+        raise SystemExit(f"too little traffic: {len(f_stamp)} forces, {len(c_stamp)} "
+                         f"commands, {len(written)} frames")  # fmt: skip
+    # the command each frame carries: the newest stamped before the bytes arrived
+    ci = np.searchsorted(c_stamp, written, side="right") - 1
+    ok = ci >= 0
+    cmd, wr = c_stamp[ci[ok]], written[ok]
+    fi = np.searchsorted(f_stamp, cmd, side="right") - 1  # newest force before the tick
+    ok2 = fi >= 0
+    cmd, wr, fi = cmd[ok2], wr[ok2], fi[ok2]
+    hop = f_recv[fi] - f_stamp[fi]
+    path = hop + (wr - cmd)
+    age = wr - f_stamp[fi]
+    # reaction: each force's first command written after its stamp (via command stamps)
+    wi = np.searchsorted(cmd, f_stamp, side="left")
+    keep = wi < len(cmd)
+    reaction = wr[wi[keep]] - f_stamp[keep]
+    return {"path": path / 1e6, "age": age / 1e6, "reaction": reaction / 1e6,
+            "force hop": hop / 1e6, "command path": (wr - cmd) / 1e6}  # fmt: skip
+
+
+# --------------------------------------------------------------------------- the bare chain
+
+
+def _session(endpoint: str, listen: bool = False) -> zenoh.Session:
+    settings = ZenohSettings(mode="peer", connect=() if listen else (endpoint,),
+                             listen=(endpoint,) if listen else ("tcp/127.0.0.1:0",))  # fmt: skip
+    return zenoh.open(zenoh_config(settings))
+
+
+def role_source(endpoint: str, key: str, seconds: float) -> None:
+    session = _session(endpoint)
+    pub = session.declare_publisher(key)
+    pad = b"x" * (PAYLOAD_BYTES - 20)
+    period_ns, next_ns = 1_000_000_000 // 1200, time.monotonic_ns()
+    end_ns = next_ns + int(seconds * 1e9)
+    while next_ns < end_ns:
+        pub.put(b"%019d " % time.time_ns() + pad)
+        next_ns += period_ns
+        time.sleep(max(0.0, (next_ns - time.monotonic_ns()) / 1e9))
+    session.close()  # type: ignore[no-untyped-call]
+
+
+def role_relay(endpoint: str, key_in: str, key_out: str) -> None:
+    session = _session(endpoint)
+    pub = session.declare_publisher(key_out, express=True)
+    with session.declare_subscriber(key_in) as sub:
+        for sample in sub:
+            pub.put(sample.payload.to_bytes())
+
+
+def role_writer(endpoint: str, key_in: str, port: int) -> None:
+    session = _session(endpoint)
+    conn = socket.create_connection(("127.0.0.1", port))
+    conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    with session.declare_subscriber(key_in) as sub:
+        for sample in sub:
+            conn.sendall(sample.payload.to_bytes()[:20])  # a frame's worth, like the gateway
+
+
+def run_bare(seconds: float, warmup_s: float) -> np.ndarray:
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    hub = _session(endpoint, listen=True)
+    server = socket.create_server(("127.0.0.1", 0))
+    port, prefix = server.getsockname()[1], "bare" + uuid.uuid4().hex[:6]
+    me = [os.path.abspath(__file__), "--role"]
+    env = dict(os.environ)
+    children = [
+        spawn([*me, "writer", endpoint, f"{prefix}/b", str(port)], env),
+        spawn([*me, "relay", endpoint, f"{prefix}/a", f"{prefix}/b"], env),
+    ]
+    conn, _ = server.accept()
+    children.append(spawn([*me, "source", endpoint, f"{prefix}/a", str(seconds + warmup_s)],
+                          env))  # fmt: skip
+    latencies, buf, start_s = [], b"", time.monotonic()
+    conn.settimeout(2.0)
+    try:
+        while True:
+            try:
+                data = conn.recv(65536)
+            except TimeoutError:
+                break
+            t, buf = time.time_ns(), buf + data
+            while len(buf) >= 20:
+                stamp, buf = int(buf[:19]), buf[20:]
+                if time.monotonic() - start_s > warmup_s:
+                    latencies.append(t - stamp)
+    finally:
+        stop_all(children)
+        hub.close()  # type: ignore[no-untyped-call]
+    return np.array(latencies) / 1e6
+
+
+def _row(name: str, ms: np.ndarray) -> str:
+    p50, p99, mx = np.percentile(ms, [50, 99, 100])
+    return f"{name:<34}{len(ms):>8}{p50:>9.3f}{p99:>9.3f}{mx:>9.3f}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "--role":
+        role, rest = argv[1], argv[2:]
+        if role == "source":
+            role_source(rest[0], rest[1], float(rest[2]))
+        elif role == "relay":
+            role_relay(rest[0], rest[1], rest[2])
+        else:
+            role_writer(rest[0], rest[1], int(rest[2]))
+        return 0
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--warmup", type=float, default=6.0)
+    args = parser.parse_args(argv)
+    bare = run_bare(args.seconds, 2.0)
+    ours = run_pipeline(args.seconds, args.warmup)
+    print(f"{'figure [ms]':<34}{'n':>8}{'p50':>9}{'p99':>9}{'max':>9}")
+    print(_row("bare chain (2 zenoh + 1 TCP hop)", bare))
+    for name, ms in ours.items():
+        print(_row(f"pipeline {name}", ms))
+    ratio_p50 = np.percentile(ours["path"], 50) / np.percentile(bare, 50)
+    ratio_p99 = np.percentile(ours["path"], 99) / np.percentile(bare, 99)
+    print(f"path / bare chain: p50 {ratio_p50:.2f}x, p99 {ratio_p99:.2f}x "
+          f"(targets: p99 < 2 ms, <= 1.5x)")  # fmt: skip
+    print(json.dumps({"bare_p99_ms": float(np.percentile(bare, 99)),
+                      "path_p99_ms": float(np.percentile(ours["path"], 99))}))  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
