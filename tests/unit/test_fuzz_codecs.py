@@ -262,9 +262,11 @@ def _seconds_per_byte(feed: type, unit: bytes, size: int) -> float:
 
 
 def test_feed_time_is_linear_on_pathological_streams() -> None:
-    """Cost per byte at 0.4 MB within 3x of that at 0.1 MB for both decoders: no hang."""
+    """Cost per byte at 400 kB within 5x of that at 25 kB for both decoders: no hang.
+
+    Quadratic work would make the ratio 16; 5 leaves room for a loaded machine's noise."""
     for name, unit in PATHOLOGICAL.items():
         for decoder in (lp.FrameDecoder, pr.Decoder):
-            small = min(_seconds_per_byte(decoder, unit, 100_000) for _ in range(3))
+            small = min(_seconds_per_byte(decoder, unit, 25_000) for _ in range(5))
             large = min(_seconds_per_byte(decoder, unit, 400_000) for _ in range(2))
-            assert large < 3 * small + 1e-8, (name, decoder.__name__, small, large)
+            assert large < 5 * small + 1e-8, (name, decoder.__name__, small, large)
