@@ -26,6 +26,8 @@ DeviceState = Literal["starting", "ok", "fault", "reconnecting", "stopped"]
 
 Unit = Annotated[float, Field(ge=-1.0, le=1.0)]
 NonNegInt = Annotated[int, Field(ge=0)]
+# Nanosecond stamps fit int64 (until 2262); an unbounded one could never go stale.
+StampNs = Annotated[int, Field(ge=0, lt=2**63)]
 
 
 class Message(BaseModel):
@@ -37,7 +39,7 @@ class Message(BaseModel):
 class Header(Message):
     """Who produced a message, when, and its place in that publisher's stream."""
 
-    stamp_ns: NonNegInt = Field(description="Measurement time, Unix epoch [ns]")
+    stamp_ns: StampNs = Field(description="Measurement time, Unix epoch [ns]")
     seq: NonNegInt = Field(description="Per-publisher sequence number, from 0, +1 per message")
     source: str = Field(min_length=1, max_length=64, description="Publishing service name")
 

@@ -233,8 +233,13 @@ class FrameDecoder:
         if byte == NAK:
             self.stats.naks += 1
             out.append(Nak())
+        elif byte == DLE:
+            # No stuffed pair exists outside a frame: the first DLE was stray, and this one
+            # may open the next frame (a frame whose BCC is 0x10 ends with DLE).
+            self.stats.garbage_bytes += 1
+            return
         else:
-            # A stuffed pair or stray control code outside a frame: not a start.
+            # A stray control code outside a frame: not a start.
             self.stats.garbage_bytes += 2
         self._state = _IDLE
 

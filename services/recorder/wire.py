@@ -42,7 +42,8 @@ def stamp(payload: bytes, recv_ns: int) -> Stamp:
     try:
         header = json.loads(payload).get("header")
         stamp_ns, seq = header["stamp_ns"], header["seq"]
-    except (ValueError, AttributeError, TypeError, KeyError):
+    except (ValueError, AttributeError, TypeError, KeyError, RecursionError):
+        # RecursionError: deeply nested JSON ('[' * 100_000) exhausts the stdlib parser.
         return Stamp(recv_ns, 0, from_header=False)
     if not _is_uint(stamp_ns) or not _is_uint(seq):
         return Stamp(recv_ns, 0, from_header=False)

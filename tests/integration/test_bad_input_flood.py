@@ -515,9 +515,6 @@ def test_recorder_keeps_recording_through_a_flood(make_bus, robot_id, zenoh_sett
     assert {k: recorded.get(k, 0) for k in sent} == sent
 
 
-@pytest.mark.xfail(strict=True, raises=RecursionError,
-                   reason="recorder wire.stamp: json.loads raises RecursionError on deeply "
-                          "nested JSON and it escapes serve() (reported to the lead)")  # fmt: skip
 def test_recorder_survives_deeply_nested_json(make_bus, robot_id, zenoh_settings, tmp_path):
     sent, recorded, _ = _record_flood(make_bus, robot_id, zenoh_settings, tmp_path,
                                       [b"[" * 100_000 + b"]" * 100_000])  # fmt: skip

@@ -22,7 +22,6 @@ import random
 import time
 from typing import TypeVar
 
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -94,20 +93,12 @@ def _body_with_bcc(value: int) -> bytes:
     return lp.encode_data_body((fx, 0, 0, 0, 0, 0))
 
 
-def test_leptrino_stray_dle_before_a_bcc_0x10_frame_costs_two_frames() -> None:
-    """The bound above is tight: a stray DLE puts the decoder in IDLE_DLE, the next frame is
-    eaten as garbage, and its BCC byte 0x10 then eats the start of the one after."""
+def test_leptrino_stray_dle_costs_no_frame() -> None:
+    """A stray DLE outside a frame is dropped alone: the decoder stays ready for DLE STX, so
+    even a following frame whose BCC is 0x10 (it ends in DLE) and the next are both kept."""
     a, b, c = _body_with_bcc(0x10), lp.encode_data_body((1, 2, 3, 4, 5, 6)), GOOD_BODY
     got = _lp_feed([b"\x10" + lp.encode_frame(a) + lp.encode_frame(b) + lp.encode_frame(c)])
-    assert got == [c]
-
-
-@pytest.mark.xfail(strict=True, reason="FrameDecoder._idle_dle treats DLE DLE outside a frame "
-                   "as a stuffed pair; staying in IDLE_DLE would resync on the very next "
-                   "frame (suggested to the lead)")  # fmt: skip
-def test_leptrino_stray_dle_costs_no_frame() -> None:
-    a, b = _body_with_bcc(0x10), lp.encode_data_body((1, 2, 3, 4, 5, 6))
-    assert _lp_feed([b"\x10" + lp.encode_frame(a) + lp.encode_frame(b)]) == [a, b]
+    assert got == [a, b, c]
 
 
 @settings(max_examples=100, deadline=None, derandomize=True)
