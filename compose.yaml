@@ -24,6 +24,7 @@ x-lfr-base: &lfr-base
 # How a service finds the bus (services/common/settings.py reads LFR_* for every service).
 x-lfr-env: &lfr-env
   LFR_CONFIG_DIR: /app/config
+  LFR_HEALTH_FILE: /tmp/lfr.health
   LFR_ROBOT_ID: ${LFR_ROBOT_ID:-r1}
   LFR_ZENOH__MODE: client
   LFR_ZENOH__CONNECT: '["tcp/router:7447"]'
@@ -33,6 +34,18 @@ x-lfr-env: &lfr-env
 x-lfr-service: &lfr-service
   <<: *lfr-base
   environment: *lfr-env
+  # Healthy while the process is up and connected to the router: the runner touches
+  # $LFR_HEALTH_FILE every 2 s while it is (services/common/runner.py).
+  healthcheck:
+    test:
+      - CMD
+      - python
+      - -c
+      - import os, sys, time; sys.exit(time.time() - os.path.getmtime("/tmp/lfr.health") > 6)
+    interval: 5s
+    timeout: 3s
+    retries: 3
+    start_period: 30s
   depends_on:
     router:
       condition: service_healthy
@@ -45,6 +58,7 @@ services:
       args:
         BASE_IMAGE: ${LFR_BASE_IMAGE:-python:3.11-slim-bookworm}
     command: ["python", "-m", "services.router"]
+    networks: [leader, follower]
     environment:
       ROUTER_CONFIG_FILE: /app/config/zenoh/router.json5
       LFR_ROBOT_ID: ${LFR_ROBOT_ID:-r1}
@@ -68,21 +82,25 @@ services:
   intention:
     <<: *lfr-service
     command: ["python", "-m", "services.intention"]
+    networks: [leader]
 
   motion:
     <<: *lfr-service
     command: ["python", "-m", "services.motion"]
+    networks: [leader]
 
   # --- sim: simulated devices behind the real interfaces, and the real drivers on them ------
   sim_leptrino:
     <<: *lfr-service
     command: ["python", "-m", "services.leader_sensor.sim_device"]
+    networks: [leader]
     environment: {<<: *lfr-env, SIM_LEPTRINO_HOST: 0.0.0.0}
     profiles: [sim]
 
   sim_follower:
     <<: *lfr-service
     command: ["python", "-m", "services.sim_follower"]
+    networks: [follower]
     # Ground truth at 100 Hz: the compose tests time the wheel stops from it.
     environment: {<<: *lfr-env, SIM_FOLLOWER_HOST: 0.0.0.0, SIM_FOLLOWER_TRUTH_HZ: "100"}
     profiles: [sim]
@@ -90,6 +108,7 @@ services:
   leader_sensor:
     <<: *lfr-service
     command: ["python", "-m", "services.leader_sensor"]
+    networks: [leader]
     environment: {<<: *lfr-env, LEADER_SENSOR_PORT: "socket://sim_leptrino:5760"}
     depends_on: {router: {condition: service_healthy}, sim_leptrino: {condition: service_started}}
     profiles: [sim]
@@ -97,6 +116,7 @@ services:
   vision:
     <<: *lfr-service
     command: ["python", "-m", "services.vision"]
+    networks: [leader]
     environment:
       <<: *lfr-env
       VISION_SOURCE: "sim:/app/config/scenarios/${LFR_SIM_SCENARIO:-sim_default}.yaml"
@@ -105,6 +125,7 @@ services:
   gateway:
     <<: *lfr-service
     command: ["python", "-m", "services.gateway"]
+    networks: [follower]
     environment: {<<: *lfr-env, GATEWAY_PORT_URL: "socket://sim_follower:5770"}
     depends_on: {router: {condition: service_healthy}, sim_follower: {condition: service_started}}
     profiles: [sim]
@@ -113,6 +134,7 @@ services:
   leader_sensor_hw:
     <<: *lfr-service
     command: ["python", "-m", "services.leader_sensor"]
+    networks: [leader]
     environment: {<<: *lfr-env, LEADER_SENSOR_PORT: /dev/force_sensor}
     devices: ["${LFR_FORCE_SENSOR_DEVICE:-/dev/ttyACM0}:/dev/force_sensor"]
     group_add: [dialout]
@@ -121,6 +143,7 @@ services:
   vision_hw:
     <<: *lfr-service
     command: ["python", "-m", "services.vision"]
+    networks: [leader]
     environment: {<<: *lfr-env, VISION_SOURCE: /dev/camera}
     devices: ["${LFR_CAMERA_DEVICE:-/dev/video0}:/dev/camera"]
     group_add: [video]
@@ -129,6 +152,7 @@ services:
   gateway_hw:
     <<: *lfr-service
     command: ["python", "-m", "services.gateway"]
+    networks: [follower]
     environment: {<<: *lfr-env, GATEWAY_PORT_URL: /dev/follower}
     devices: ["${LFR_FOLLOWER_DEVICE:-/dev/ttyACM1}:/dev/follower"]
     group_add: [dialout]
@@ -138,6 +162,7 @@ services:
   recorder:
     <<: *lfr-service
     command: ["python", "-m", "services.recorder"]
+    networks: [leader]
     environment:
       <<: *lfr-env
       RECORDER_SINK__DIRECTORY: /app/recordings
@@ -151,6 +176,7 @@ services:
   replay:
     <<: *lfr-service
     command: ["python", "-m", "services.replay"]
+    networks: [leader]
     environment:
       <<: *lfr-env
       # Only the inputs: the live intention and motion services answer them.
@@ -163,6 +189,14 @@ services:
       - ./recordings:/app/shipped-recordings:ro
     restart: "no"
     profiles: [replay]
+
+# Two sides, as on the robot: the leader PC (operator devices, estimator, motion generator,
+# recorder) and the follower robot (gateway and its serial device). The router sits on both,
+# so every bus message between the sides crosses it, and a network cut is one
+# `docker network disconnect <project>_leader <router>` (tests/compose/test_faults.py).
+networks:
+  leader:
+  follower:
 
 volumes:
   recordings:

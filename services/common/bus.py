@@ -206,8 +206,11 @@ def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
 class Bus:
     """One Zenoh session for one service, with typed publishers and subscriber inboxes."""
 
-    def __init__(self, session: zenoh.Session, robot_id: str, source: str) -> None:
+    def __init__(
+        self, session: zenoh.Session, robot_id: str, source: str, mode: str = "peer"
+    ) -> None:
         self.session = session
+        self.mode = mode
         self.robot_id = robot_id
         self.source = source
         self._wake = threading.Condition()
@@ -222,7 +225,7 @@ class Bus:
             session = zenoh.open(zenoh_config(settings))
         except zenoh.ZError as exc:
             raise BusError(f"cannot open zenoh session ({settings.mode}): {exc}") from exc
-        return cls(session, robot_id, source)
+        return cls(session, robot_id, source, settings.mode)
 
     def key(self, topic: Topic[Any]) -> str:
         return topic.key(self.robot_id)
@@ -269,6 +272,12 @@ class Bus:
         self._tokens.append(
             self.session.liveliness().declare_token(alive_key(service, self.robot_id))
         )
+
+    def connected(self) -> bool:
+        """In client mode, whether a router is reachable; a peer is always connected."""
+        if self.session.is_closed():
+            return False
+        return self.mode != "client" or bool(self.session.info.routers_zid())
 
     def wait(self, timeout_s: float) -> bool:
         """Block until any inbox has data or ``timeout_s`` passes; True if data is pending."""

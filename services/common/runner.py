@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 import threading
@@ -22,6 +23,8 @@ S = TypeVar("S", bound=ServiceSettings)
 Serve = Callable[[S, Bus, threading.Event], None]
 
 EXIT_OK, EXIT_CRASH, EXIT_CONFIG, EXIT_DEVICE = 0, 1, 2, 3
+HEALTH_FILE_ENV = "LFR_HEALTH_FILE"
+HEALTH_PERIOD_S = 2.0
 
 log = logging.getLogger("lfr.runner")
 
@@ -94,6 +97,9 @@ def _serve_on_bus(name: str, settings: S, serve: Serve[S], stop: threading.Event
     except BusError as exc:
         log.error("%s", exc)
         return EXIT_DEVICE
+    health = os.environ.get(HEALTH_FILE_ENV)
+    if health:
+        _start_health_file(health, bus, stop)
     try:
         bus.declare_alive(name)
         serve(settings, bus, stop)
@@ -110,6 +116,23 @@ def _serve_on_bus(name: str, settings: S, serve: Serve[S], stop: threading.Event
         bus.close()
     log.info("%s stopped cleanly", name)
     return EXIT_OK
+
+
+def _start_health_file(path: str, bus: Bus, stop: threading.Event) -> None:
+    """Touch ``path`` every couple of seconds while the bus is connected.
+
+    A container health check only has to compare the file's age with the clock, which costs
+    a few milliseconds instead of a Zenoh session of its own.
+    """
+    main_thread = threading.current_thread()
+
+    def beat() -> None:
+        while not stop.wait(HEALTH_PERIOD_S) and main_thread.is_alive():
+            if bus.connected():
+                with open(path, "a", encoding="utf-8"):
+                    os.utime(path)
+
+    threading.Thread(target=beat, name="health", daemon=True).start()
 
 
 def main_for(name: str, settings_model: type[S], serve: Serve[S]) -> Callable[..., None]:
