@@ -13,6 +13,15 @@ line: ``corrupt N``, ``drop N``, ``garbage N``, ``nak N``, ``bad_state N``,
 Every reply carries the counters; ``frames_sent`` counts intact data frames put on the wire
 (the reference for end-to-end loss figures). In-process tests call :meth:`SimServer.control`.
 
+Scenario clock: by default a looping session starts where it stands on the wall clock
+(services.scenario.loop_phase_s). With ``scenario_start_ns`` (Unix time [ns] of scenario time
+0, shared with the other simulators) the first data frame after the first START shows the
+scenario at that moment's wall time minus the start, so the force sensor, the camera and the
+follower play the same moment however late each process came up. Until the start of a
+scenario that does not loop nobody holds the grip (zero force plus the scenario's noise): the
+driver's host-side zero offset, taken over its first frames, must not swallow the first
+segment's force, as it would not on a real sensor zeroed before the operator takes hold.
+
 Publishes nothing on the bus (it only declares liveliness through the runner).
 Config: config/sim_leptrino.yaml (scenario file, host, ports, device parameters).
 """
@@ -33,7 +42,7 @@ from services.common.bus import Bus
 from services.common.runner import DeviceUnavailable, main_for
 from services.common.settings import ConfigError, ServiceSettings, resolve_config_file
 from services.leader_sensor.sim_sensor import ControlError, SimSensor, SimSensorParams
-from services.scenario import ScenarioError, load_scenario, loop_phase_s
+from services.scenario import Scenario, ScenarioError, Segment, load_scenario, loop_phase_s
 
 NAME = "sim_leptrino"
 SUBSCRIBES = ()
@@ -51,12 +60,14 @@ class SimServer:
     port: int = 0
     control_port: int = 0
     batch_s: float = 0.002  # pacing tick: frames go out in batches of about rate × batch_s
+    scenario_start_ns: int | None = None  # Unix ns of scenario time 0; None: keep the offset
     _data: socket.socket = field(init=False)
     _ctl: socket.socket = field(init=False)
     _client: socket.socket | None = field(init=False, default=None)
     _ctl_clients: dict[socket.socket, bytearray] = field(init=False, default_factory=dict)
     _lock: threading.Lock = field(init=False, default_factory=threading.Lock)
     _kick: bool = field(init=False, default=False)
+    _aligned: bool = field(init=False, default=False)
 
     def __post_init__(self) -> None:
         self._data = _listen(self.host, self.port)
@@ -136,7 +147,24 @@ class SimServer:
             if not data:
                 self._drop_client()
                 return
+            was_streaming = self.device.streaming
             self._send(self.device.receive(data, time.monotonic_ns()))
+            if self.device.streaming and not was_streaming:
+                self._align_scenario(time.time_ns())
+
+    def _align_scenario(self, wall_ns: int) -> None:
+        # Only the first START: frame 0 goes out now, so it shows (now - start). Later STARTs
+        # continue where the stream stopped, as the device model does.
+        if self.scenario_start_ns is None or self._aligned:
+            return
+        self._aligned = True
+        t_s = (wall_ns - self.scenario_start_ns) / 1e9
+        if t_s < 0 and not self.device.scenario.loop:
+            self.device.scenario = not_gripped_before(self.device.scenario, -t_s)
+            self.device.t_offset_s = 0.0
+        else:
+            self.device.t_offset_s = t_s
+        log.info("scenario time %.3f s at the first frame", t_s)
 
     def _on_control_bytes(self, sock: socket.socket) -> None:
         buf = self._ctl_clients[sock]
@@ -176,6 +204,18 @@ class SimServer:
             self.device.streaming = False  # a re-plugged sensor starts idle
 
 
+def not_gripped_before(scenario: Scenario, lead_s: float) -> Scenario:
+    """``scenario`` after ``lead_s`` [s] of no grip force (the operator not holding on yet)."""
+    idle = Segment(
+        label="not_gripped",
+        duration_s=lead_s,
+        intention="stop",
+        force_n=(0.0, 0.0, 0.0),
+        step_length_mm=scenario.segments[0].step_length_mm,
+    )
+    return scenario.model_copy(update={"segments": (idle, *scenario.segments)})
+
+
 def _listen(host: str, port: int) -> socket.socket:
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -208,6 +248,11 @@ class SimLeptrinoSettings(ServiceSettings):
     host: str = Field(default="127.0.0.1", description="Listen address (0.0.0.0 under compose)")
     port: int = Field(default=5760, ge=0, le=65535, description="Data (serial) port")
     control_port: int = Field(default=5761, ge=0, le=65535, description="Fault-control port")
+    scenario_start_ns: int | None = Field(
+        default=None,
+        ge=0,
+        description="Unix time [ns] of scenario time 0, shared by the simulators; None: loop phase",
+    )
     device: SimSensorParams = Field(default_factory=SimSensorParams, description="Device model")
 
 
@@ -221,7 +266,13 @@ def serve(settings: SimLeptrinoSettings, bus: Bus, stop: threading.Event) -> Non
     try:
         # Start where the looping session stands on the wall clock, like the other simulators.
         device = SimSensor(scenario, settings.device, loop_phase_s(scenario, time.time_ns()))
-        server = SimServer(device, settings.host, settings.port, settings.control_port)
+        server = SimServer(
+            device,
+            settings.host,
+            settings.port,
+            settings.control_port,
+            scenario_start_ns=settings.scenario_start_ns,
+        )
     except OSError as exc:
         raise DeviceUnavailable(f"cannot listen on {settings.host}: {exc}") from exc
     log.info("serving %s, control port %d", server.url, server.control_port)

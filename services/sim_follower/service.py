@@ -11,7 +11,9 @@ Subscribes: nothing (commands arrive over TCP).
 Publishes:  sim/truth (SimTruth) at ``truth_hz``: pose, wheel speeds, lift/arm, outriggers,
             watchdog, collisions, clearance, obstacles.
 Config:     config/sim_follower.yaml (``scenario`` relative to the config dir: its ``world``
-            and ``loop``; ``host``, ``port``, ``step_hz``, ``truth_hz``, ``seed``, ``sim``).
+            and ``loop``; ``host``, ``port``, ``step_hz``, ``truth_hz``, ``seed``, ``sim``;
+            ``scenario_start_ns``: Unix time [ns] of world time 0, shared with the simulated
+            leader devices, default the loop phase on the wall clock).
 """
 
 from __future__ import annotations
@@ -52,6 +54,11 @@ class SimFollowerSettings(ServiceSettings):
     step_hz: float = Field(default=100.0, gt=0, le=2000, description="World step rate [Hz]")
     truth_hz: float = Field(default=20.0, gt=0, le=1000, description="sim/truth rate [Hz]")
     seed: int = Field(default=0, ge=0, description="Sensor noise seed")
+    scenario_start_ns: int | None = Field(
+        default=None,
+        ge=0,
+        description="Unix time [ns] of world time 0, shared by the simulators; None: loop phase",
+    )
     sim: SimParams = Field(default_factory=SimParams, description="Robot and sensor models")
 
 
@@ -194,11 +201,21 @@ def make_simulator(settings: SimFollowerSettings, scenario: Scenario, start_ns: 
     return Simulator(world, params, rng, start_ns=start_ns, period_s=period)
 
 
+def _since_start_ns(scenario: Scenario, start_ns: int | None, wall_ns: int) -> int:
+    """How long [ns] world time 0 lies before ``wall_ns`` (negative: still to come)."""
+    if start_ns is None:
+        return round(loop_phase_s(scenario, wall_ns) * 1e9)
+    return wall_ns - start_ns
+
+
 def serve(settings: SimFollowerSettings, bus: Bus, stop: threading.Event) -> None:
     scenario = load_world(settings)
-    # Loop boundaries on the wall clock, as the simulated leader devices play them.
-    phase_ns = round(loop_phase_s(scenario, time.time_ns()) * 1e9)
-    sim = make_simulator(settings, scenario, time.monotonic_ns() - phase_ns)
+    mono_ns = time.monotonic_ns()
+    sim = make_simulator(settings, scenario, mono_ns)
+    # World time 0 on the wall clock: the loop phase, or the shared start the simulated leader
+    # devices also count from. Set after construction: a start still in the future would put
+    # the simulator's first step before its boot (world time is negative until then).
+    sim.start_ns = mono_ns - _since_start_ns(scenario, settings.scenario_start_ns, time.time_ns())
     link = Link(settings.host, settings.port)
     log.info(
         "follower simulator on tcp://%s:%d, scenario %s", settings.host, link.port, scenario.name

@@ -13,7 +13,9 @@ Source specifications accepted by :func:`open_source`:
 ``clip.mp4`` (any other string)    a video file path, relative or absolute
 ``sim:SCENARIO.yaml``              the simulated camera playing that scenario at 30 fps;
                                    query keys ``fps`` (frame rate, Hz), ``seed`` (noise seed),
-                                   ``realtime`` (0 renders as fast as read, for tests)
+                                   ``realtime`` (0 renders as fast as read, for tests),
+                                   ``start_ns`` (Unix time [ns] of scenario time 0, shared
+                                   with the other simulators; default: the loop phase)
 ``sim:``                           the simulated camera on :data:`DEMO_SCENARIO`, a looping
                                    100→500→100 mm sweep
 =================================  ==========================================================
@@ -223,7 +225,7 @@ SourceKind = Literal["device", "file", "sim"]
 _QUERY_KEYS: dict[SourceKind, frozenset[str]] = {
     "device": frozenset({"width", "height", "fps"}),
     "file": frozenset({"loop"}),
-    "sim": frozenset({"fps", "seed", "realtime"}),
+    "sim": frozenset({"fps", "seed", "realtime", "start_ns"}),
 }
 
 
@@ -254,6 +256,16 @@ class SourceSpec:
         text = self.option(key)
         return default if text is None else text.lower() not in ("0", "false", "no", "off")
 
+    def integer(self, key: str) -> int | None:
+        """An integer option (``start_ns``: a float would lose the nanoseconds), or None."""
+        text = self.option(key)
+        if text is None:
+            return None
+        try:
+            return int(text)
+        except ValueError as exc:
+            raise SourceSpecError(f"{key}={text!r} is not an integer") from exc
+
 
 def _with_options(kind: SourceKind, target: str, query: str, spec: str) -> SourceSpec:
     options = tuple((k, v[-1]) for k, v in parse_qs(query, keep_blank_values=True).items())
@@ -264,6 +276,7 @@ def _with_options(kind: SourceKind, target: str, query: str, spec: str) -> Sourc
     parsed = SourceSpec(kind, target, options)
     for key in ("width", "height", "fps", "seed"):
         parsed.number(key, 1.0)  # validate numbers now, not at open time
+    parsed.integer("start_ns")
     return parsed
 
 
@@ -291,10 +304,22 @@ def _open_sim(spec: SourceSpec, params: SimCameraParams) -> SimCameraSource:
     camera = SimCamera(scenario, params, seed=int(spec.number("seed", 0)))
     fps = spec.number("fps", DEFAULT_SIM_FPS)
     realtime = spec.flag("realtime", True)
-    # In real time, start where the looping session stands on the wall clock, so the camera
-    # plays the same moment as the simulated force sensor (services.scenario.loop_phase_s).
-    offset_s = loop_phase_s(scenario, time.time_ns()) if realtime else 0.0
+    offset_s = (
+        _sim_offset_s(scenario, spec.integer("start_ns"), time.time_ns()) if realtime else 0.0
+    )
     return SimCameraSource(camera, fps=fps, realtime=realtime, t_offset_s=offset_s)
+
+
+def _sim_offset_s(scenario: Scenario, start_ns: int | None, wall_ns: int) -> float:
+    """Scenario time [s] of the first frame, read right after opening.
+
+    With ``start_ns`` every simulator counts scenario time from that shared Unix instant (a
+    negative time before it holds the first segment); without it a looping session starts
+    where it stands on the wall clock (services.scenario.loop_phase_s), like the force sensor.
+    """
+    if start_ns is None:
+        return loop_phase_s(scenario, wall_ns)
+    return (wall_ns - start_ns) / 1e9
 
 
 def _open_device(spec: SourceSpec) -> CaptureSource:
