@@ -34,3 +34,12 @@ segments:
 noise:
   force_n: 0.3
   step_length_mm: 4.0
+# The world for the simulated follower (lfr sim --scenario): a safe open space, a 12 x 8 m
+# room whose walls stay beyond the 2 m VL53L0X range while the follower works the arm in place.
+world:
+  robot_start: {x_m: 0.0, y_m: 0.0, heading_rad: 0.0}
+  walls:
+    - {x0_m: -4.0, y0_m: 4.0, x1_m: 8.0, y1_m: 4.0}
+    - {x0_m: -4.0, y0_m: -4.0, x1_m: 8.0, y1_m: -4.0}
+    - {x0_m: 8.0, y0_m: -4.0, x1_m: 8.0, y1_m: 4.0}
+    - {x0_m: -4.0, y0_m: -4.0, x1_m: -4.0, y1_m: 4.0}

@@ -33,3 +33,13 @@ segments:
 noise:
   force_n: 0.3
   step_length_mm: 4.0
+# The world for the simulated follower (lfr sim --scenario): a safe open space, a 12 x 8 m
+# room. The move segments drive about 16 s at 0.2 m/s (config/motion.yaml: 0.02 m/s/N beyond
+# the 2 N dead band), about 3.2 m: the front wall at x = 8 m stays beyond the 2 m range.
+world:
+  robot_start: {x_m: 0.0, y_m: 0.0, heading_rad: 0.0}
+  walls:
+    - {x0_m: -4.0, y0_m: 4.0, x1_m: 8.0, y1_m: 4.0}
+    - {x0_m: -4.0, y0_m: -4.0, x1_m: 8.0, y1_m: -4.0}
+    - {x0_m: 8.0, y0_m: -4.0, x1_m: 8.0, y1_m: 4.0}
+    - {x0_m: -4.0, y0_m: -4.0, x1_m: -4.0, y1_m: 4.0}

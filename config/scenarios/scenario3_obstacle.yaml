@@ -36,3 +36,12 @@ noise:
   force_n: 0.3
   step_length_mm: 4.0
   distance_m: 0.005
+# The world for the simulated follower (lfr sim --scenario): a box straight ahead in an open
+# space. Under move the follower drives at 0.2 m/s (config/motion.yaml); its front (x = 0.125
+# m at the start, Table 1 depth 250 mm) is 3.1 m from the box face at x = 3.2 m, which the
+# front sensors see from 2 m (VL53L0X range) at about t = 5.5 s and the risk's VF peak
+# (1.2 m) reaches at about t = 9.5 s; then the risk rises and motion slows and stops it.
+world:
+  robot_start: {x_m: 0.0, y_m: 0.0, heading_rad: 0.0}
+  boxes:
+    - {x_m: 3.4, y_m: 0.0, width_m: 0.4, depth_m: 1.2}
