@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 LFR := $(VENV)/bin/lfr
 STAMP := $(VENV)/.installed-$(shell cat requirements/runtime.lock requirements/dev.lock pyproject.toml | cksum | cut -d' ' -f1)
 
-.PHONY: venv sim test test-fast lint schemas bench soak image clean
+.PHONY: venv sim test test-fast lint schemas bench soak fuzz image clean
 
 $(STAMP): requirements/runtime.lock requirements/dev.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -39,6 +39,15 @@ image:
 
 bench: venv
 	for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+## Coverage-guided fuzzing of both serial codecs (atheris), FUZZ_S seconds each.
+fuzz: venv
+	$(PY) -m tests.fuzz.fuzz_codecs leptrino -max_total_time=$(or $(FUZZ_S),60)
+	$(PY) -m tests.fuzz.fuzz_codecs protocol -max_total_time=$(or $(FUZZ_S),60)
+
+## The sim pipeline at full rates for SOAK_S seconds: RSS growth, drops per key.
+soak: venv
+	$(PY) bench/soak.py --duration $(or $(SOAK_S),60)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
