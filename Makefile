@@ -38,7 +38,7 @@ image:
 	scripts/build-image.sh
 
 bench: venv
-	for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+	for b in bench/bench_*.py; do echo "== $$b"; $(PY) -m bench.$$(basename $$b .py) || exit 1; done
 
 ## Coverage-guided fuzzing of both serial codecs (atheris), FUZZ_S seconds each.
 fuzz: venv
