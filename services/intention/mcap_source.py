@@ -83,7 +83,7 @@ from schemas.topics import ESTIMATE, FORCE, MISOPERATION, OBSTACLE, STEP_LENGTH,
 from services.intention.behavior_map import BEHAVIORS
 from services.intention.estimator import BatchResult, EstimateResult, FloatArray, LiveEstimator
 from services.intention.estimator import MisoperationEpisode as Episode
-from services.intention.inputs import Gathered, gather
+from services.intention.inputs import FreezeWatch, Gathered, gather
 from services.intention.params import EstimatorParams
 
 M = TypeVar("M", ForceSample, StepLength, ObstacleState)
@@ -141,6 +141,7 @@ class Sampling:
     align: bool = True
     robot_id: str | None = None
     validate_all: bool = False
+    frozen_force_after_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.rate_hz is not None and not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
@@ -160,6 +161,7 @@ class Resolved:
     max_input_age_s: float
     align: bool
     validate_all: bool
+    frozen_force_after_s: float | None = None
 
 
 @dataclass
@@ -368,9 +370,9 @@ def _float_setting(record: Mapping[str, str], name: str, default: float) -> floa
     return value if math.isfinite(value) and value > 0 else default
 
 
-def resolve(summary: Summary, metadata: Mapping[str, Mapping[str, str]], sampling: Sampling) -> (
-    Resolved
-):
+def resolve(
+    summary: Summary, metadata: Mapping[str, Mapping[str, str]], sampling: Sampling
+) -> Resolved:
     """Fill the unset sampling options from the recording (see the module docstring)."""
     robot_id = choose_robot(summary, sampling.robot_id)
     record = metadata.get("config/intention", {})
@@ -386,7 +388,12 @@ def resolve(summary: Summary, metadata: Mapping[str, Mapping[str, str]], samplin
         raise SamplingError(f"no intention/estimate messages for robot {robot_id}: use grid")
     else:
         sample_at = sampling.sample_at
-    return Resolved(robot_id, sample_at, rate_hz, age_s, sampling.align, sampling.validate_all)
+    frozen_s = sampling.frozen_force_after_s
+    if frozen_s is None and record.get("frozen_force_after_s") not in (None, "", "None", "null"):
+        frozen_s = _float_setting(record, "frozen_force_after_s", 0.0)
+    return Resolved(
+        robot_id, sample_at, rate_hz, age_s, sampling.align, sampling.validate_all, frozen_s
+    )
 
 
 def _estimate_count(summary: Summary, robot_id: str) -> int:
@@ -455,9 +462,7 @@ def _log_key(record: Record) -> int:
     return record[0]
 
 
-def iter_records(stream: IO[bytes], summary: Summary, roles: Mapping[int, int]) -> Iterator[
-    Record
-]:
+def iter_records(stream: IO[bytes], summary: Summary, roles: Mapping[int, int]) -> Iterator[Record]:
     """The wanted messages in log-time order.
 
     The recorder writes chunks whose log-time ranges follow one another, so sorting each chunk
@@ -505,12 +510,15 @@ class RecordingSampler:
         self.resolved = resolve(self.summary, self.metadata, sampling or Sampling())
         self.stats = SamplingStats()
         counts = self.stats.channels
+        self._freeze = FreezeWatch()
         self._force = _Window(ForceSample, counts["force"])
         self._step = _Window(StepLength, counts["step_length"])
         self._obstacle = _Window(ObstacleState, counts["obstacle"])
-        self._windows: tuple[
-            _Window[ForceSample], _Window[StepLength], _Window[ObstacleState]
-        ] = (self._force, self._step, self._obstacle)
+        self._windows: tuple[_Window[ForceSample], _Window[StepLength], _Window[ObstacleState]] = (
+            self._force,
+            self._step,
+            self._obstacle,
+        )
 
     def __iter__(self) -> Iterator[Sample]:
         roles = _role_ids(self.summary, self.resolved.robot_id)
@@ -586,7 +594,17 @@ class RecordingSampler:
         for window in self._windows:
             window.forget_before(now_ns)
         self.stats.samples += 1
-        used = gather(force, step, obstacle, now_ns, self.resolved.max_input_age_s)
+        # The frozen-force watch sees the force of each sample, as the live loop's does.
+        self._freeze = self._freeze.update(force)
+        used = gather(
+            force,
+            step,
+            obstacle,
+            now_ns,
+            self.resolved.max_input_age_s,
+            unchanged_s=self._freeze.unchanged_s(force),
+            frozen_after_s=self.resolved.frozen_force_after_s,
+        )
         return Sample(now_ns, used, tick.recorded)
 
     def _aligned(
@@ -695,9 +713,11 @@ def output_messages(estimated: Iterable[Estimated], robot_id: str) -> Iterator[O
     estimate_key, episode_key = ESTIMATE.key(robot_id), MISOPERATION.key(robot_id)
     episodes = 0
     for seq, (sample, result) in enumerate(estimated):
-        yield OutputMessage(estimate_key, estimate_message(result, sample.gathered, seq),
-                            result.stamp_ns)
+        yield OutputMessage(
+            estimate_key, estimate_message(result, sample.gathered, seq), result.stamp_ns
+        )
         if result.episode is not None:
-            yield OutputMessage(episode_key, episode_message(result.episode, episodes),
-                                result.episode.end_ns)
+            yield OutputMessage(
+                episode_key, episode_message(result.episode, episodes), result.episode.end_ns
+            )
             episodes += 1

@@ -23,7 +23,7 @@ from services.common.runner import main_for
 from services.common.settings import ConfigError, ServiceSettings, resolve_config_file
 from services.intention.estimator import EstimateResult, LiveEstimator
 from services.intention.estimator import MisoperationEpisode as Episode
-from services.intention.inputs import Gathered, gather
+from services.intention.inputs import FreezeWatch, Gathered, gather
 from services.intention.params import EstimatorParams, ParamsError, load_params
 
 NAME = "intention"
@@ -41,6 +41,12 @@ class IntentionSettings(ServiceSettings):
     )
     estimator: EstimatorParams | None = Field(
         default=None, description="Inline estimator parameters (override estimator_file)"
+    )
+    frozen_force_after_s: float | None = Field(
+        default=None,
+        gt=0,
+        description="Stop when the six force values stay bit-identical this long [s] (a frozen "
+        "sensor); null disables it. About 0.5 on hardware; the sim's noise never trips it.",
     )
 
 
@@ -97,15 +103,21 @@ def serve(settings: IntentionSettings, bus: Bus, stop: threading.Event) -> None:
     estimates, episodes = bus.publisher(ESTIMATE), bus.publisher(MISOPERATION)
     period_s = 1.0 / settings.rate_hz
     next_s = time.monotonic()
+    freeze = FreezeWatch()
     while not stop.is_set():
         now = now_ns()
-        force, step, obstacle = (inbox.latest() for inbox in (forces, steps, obstacles))
+        force, step, obstacle = (
+            None if r is None else r.msg for r in (i.latest() for i in (forces, steps, obstacles))
+        )
+        freeze = freeze.update(force)
         used = gather(
-            None if force is None else force.msg,
-            None if step is None else step.msg,
-            None if obstacle is None else obstacle.msg,
+            force,
+            step,
+            obstacle,
             now,
             settings.max_input_age_s,
+            unchanged_s=freeze.unchanged_s(force),
+            frozen_after_s=settings.frozen_force_after_s,
         )
         result = estimator.step(used.inputs, now)
         estimates.put(to_message(estimates, result, used))

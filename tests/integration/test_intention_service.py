@@ -138,3 +138,25 @@ def test_malformed_inputs_are_counted_and_dropped(make_bus, robot_id, zenoh_sett
             operator_bus.put_raw(key, payload, "application/json")
         wait_for(lambda: service_bus.counters()["invalid"] >= 5)
         _drain_until(estimates, lambda m: op.send(8.0, 0.0, 450.0) or m.behavior == "move")
+
+
+def test_a_frozen_force_sensor_stops_when_the_detector_is_on(make_bus, robot_id, zenoh_settings):
+    watcher, operator_bus = make_bus("watcher"), make_bus("operator")
+    estimates = watcher.subscribe(ESTIMATE)
+    op = Operator(operator_bus)
+    settings = _settings(robot_id, zenoh_settings, use_history=False).model_copy(
+        update={"frozen_force_after_s": 0.3}
+    )
+    with running(serve, settings, make_bus("intention")):
+        # Fresh stamps, bit-identical values: a sensor stuck on its last reading.
+        seen = _drain_until(
+            estimates, lambda m: op.send(8.0, 0.0, 450.0) or "frozen" in m.stale_reason
+        )
+        assert any(m.behavior == "move" for m in seen), "it moved before the values froze"
+        assert seen[-1].behavior == "stop"
+        # Values that change again are live again.
+        live = iter(range(1, 10_000))
+        _drain_until(
+            estimates,
+            lambda m: op.send(8.0 + next(live) * 1e-3, 0.0, 450.0) or m.behavior == "move",
+        )
