@@ -2,3 +2,4 @@
 rate_hz: 5.0            # the paper samples every 0.2 s
 max_input_age_s: 0.5    # an input older than this gives a stale stop
 estimator_file: estimator.yaml
+frozen_force_after_s: null  # e.g. 0.5 on hardware: stop when the force values stay bit-identical
