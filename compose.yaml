@@ -180,7 +180,9 @@ services:
     environment:
       <<: *lfr-env
       # Only the inputs: the live intention and motion services answer them.
-      REPLAY_FILE: /app/recordings/${LFR_REPLAY_FILE:-replay.mcap}
+      # A file on the recordings volume, or a shipped one with
+      # LFR_REPLAY_DIR=/app/shipped-recordings LFR_REPLAY_FILE=scenario3_obstacle.mcap.
+      REPLAY_FILE: ${LFR_REPLAY_DIR:-/app/recordings}/${LFR_REPLAY_FILE:-replay.mcap}
       REPLAY_KEYS: '["lfr/*/leader/**", "lfr/*/follower/**"]'
       REPLAY_LOOP: ${LFR_REPLAY_LOOP:-false}
     volumes:
