@@ -50,6 +50,8 @@ ROOT = Path(__file__).resolve().parent.parent
 DEADLINE_NS = 100_000_000  # every command valid for 100 ms, as motion sends them
 TELEMETRY_PERIOD_S = 0.02  # the firmware's 50 Hz
 BOOT_S = 0.2  # fake follower: connect -> READY
+TARGET_ADDED_P99_US = 500.0  # issue 5
+STALL_US = 2000.0  # a bare zenoh->socket write slower than this is the machine, not code
 
 
 def free_tcp_port() -> int:
@@ -326,9 +328,11 @@ def report(
                   f"  max {max(xs):8.1f} us  (received {len(xs)}/{n})")  # fmt: skip
         d50 = pct(lat["gateway"], 50) - pct(lat["bare"], 50)
         d99 = pct(lat["gateway"], 99) - pct(lat["bare"], 99)
-        verdict = "met" if d99 < 500 else "NOT met"
+        verdict = "met" if d99 < TARGET_ADDED_P99_US else "NOT met"
+        if pct(lat["bare"], 99) > STALL_US:  # the floor itself stalls: p99s measure the machine
+            verdict = f"inconclusive, bare p99 > {STALL_US:.0f} us: machine stalls dominate"
         print(f"{rate_hz:6.0f} Hz added by gateway: p50 {d50:+7.1f} us  p99 {d99:+7.1f} us"
-              f"  (target added p99 < 500 us: {verdict})")  # fmt: skip
+              f"  (target added p99 < {TARGET_ADDED_P99_US:.0f} us: {verdict})")  # fmt: skip
     if last is not None:
         c, c0 = last.counters, first.counters
         keys = ("forwarded", "dropped_late", "dropped_reordered", "stops_sent", "write_errors")
