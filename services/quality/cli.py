@@ -1,13 +1,16 @@
 """``lfr campaign`` and ``lfr tune``: estimation quality on seeded operator sessions (issue 8).
 
     lfr campaign [--seeds 1000-1199] [--config FILE] [--methods paper,adaptive,...]
-                 [--report FILE.md] [--plots DIR]
+                 [--report FILE.md] [--plots DIR] [--sim [--sim-seeds 1000-1039]]
     lfr tune --method paper|adaptive --output FILE.yaml [--config FILE] [--seeds 0-99]
              [--holdout 1000-1199] [--trials 60] [--search-seed 0]
              [--max-follow-median 0.6] [--max-follow-p90 1.2]
 
 ``campaign`` prints the headline table; with ``--report`` it writes the Markdown report
 (tables and plot links; plots go to ``--plots``, default ``plots/`` beside the report).
+With ``--sim`` the sessions of ``--sim-seeds`` (default: the first 40 of ``--seeds``) also
+drive the simulated follower (``closed_loop``), and a collisions / near misses table per
+method is printed and added to the report; without it the output is as before.
 ``tune`` searches on ``--seeds`` and reports the result on ``--holdout``, then writes a
 config loadable by ``lfr estimate --config`` (and the intention service's estimator_file).
 Seeds are ranges and lists: ``0-99``, ``1,5,9``, ``0-9,20``.
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -27,6 +31,7 @@ import yaml
 
 from services.intention.params import EstimatorParams, ParamsError, load_params
 from services.quality.campaign import Session, generate_campaign
+from services.quality.closed_loop import SimScore, score_method_sim
 from services.quality.metrics import MethodScore, score_method
 from services.quality.report import (
     DEFAULT_METHODS,
@@ -35,6 +40,7 @@ from services.quality.report import (
     by_since_table,
     headline,
     method_params,
+    sim_table,
     summary_table,
     write_plots,
 )
@@ -62,6 +68,27 @@ NOTES = """## How it is measured
   (tuning seeds 0-99, held-out figures in the file's header).
 """
 DEFAULT_TUNE_SEEDS = "0-99"
+DEFAULT_SIM_SESSIONS = 40
+SIM_NOTES = """Every session of the seeds above runs through the whole follower side offline in
+simulated time (`services/quality/closed_loop.py`): the session's force and step length at
+5 Hz drive the estimator, whose behavior and corrected risk plus the force drive the motion
+generator at 50 Hz, whose MOTION frames go through the gateway codec to the simulated
+firmware, body and world stepped at 50 Hz; TELEMETRY comes back through the codec and the
+gateway's obstacle filter into the generator and, as obstacle inputs, into the estimator.
+
+- World: an open floor with one obstacle per campaign obstacle run, placed when the run
+  starts and removed when it ends. Fixed: a 0.40 m square box whose near face is the run's
+  starting distance ahead of the front sensor, on the arc the follower will drive (from the
+  run's mean grip force through the generator's gains), face square to it. Moving: a person
+  (0.25 m disc) at the same place walking straight at the follower at the run's speed and
+  stopping 0.30 m from it, so what closes the last 0.30 m is the follower.
+- Collision: a contact between the footprint and the obstacle beginning; *near miss*: a run
+  whose minimum clearance (footprint to obstacle) fell below 0.10 m without contact.
+- A burst *reaches the actuators* when, from its start to 1 s after its end, the outriggers
+  are commanded up or the wheels start during intended arm work, or the outriggers are
+  commanded down or the arm or lift start while moving intended. The wheels wait for the
+  outriggers (1.5 s interlock), so a short burst during arm work shows as outriggers raised.
+"""
 
 
 class SeedsError(ValueError):
@@ -100,8 +127,33 @@ def score_all(
     return {name: score_method(method_params(name, base), sessions) for name in wanted}
 
 
+def score_all_sim(
+    names: Sequence[str], base: EstimatorParams, sessions: Sequence[Session]
+) -> dict[str, SimScore]:
+    """Every named method (and no_history) through the simulated follower on ``sessions``."""
+    wanted = list(dict.fromkeys(["no_history", *names]))
+    return {name: score_method_sim(method_params(name, base), sessions) for name in wanted}
+
+
+def _sim_section(seeds: str, sim: dict[str, SimScore], wall_s: float) -> list[str]:
+    first = next(iter(sim.values()))
+    return [
+        "## Closed loop through the simulated follower (`--sim`)",
+        "",
+        f"Seeds {seeds} ({first.sessions} sessions, {first.sim_s / 60:.0f} min of simulated"
+        f" time per method; {wall_s:.0f} s wall time for all methods on one core).",
+        "",
+        sim_table(sim),
+        SIM_NOTES,
+    ]
+
+
 def _report_text(
-    command: str, seeds: str, sessions: Sequence[Session], scores: dict[str, MethodScore]
+    command: str,
+    seeds: str,
+    sessions: Sequence[Session],
+    scores: dict[str, MethodScore],
+    sim: list[str] | None = None,
 ) -> str:
     reference = scores["no_history"]
     rows = [headline(name, score, reference) for name, score in scores.items()]
@@ -131,6 +183,7 @@ def _report_text(
             "![follow delay](plots/quality_follow_delay.png)",
             "",
             NOTES,
+            *([] if sim is None else ["", *sim]),
         ]
     )
 
@@ -143,24 +196,44 @@ def run_campaign(args: argparse.Namespace) -> int:
         names = [n.strip() for n in args.methods.split(",") if n.strip()]
         for name in names:
             method_params(name, base)
+        sim_seeds = _sim_seeds(args, seeds)
     except (SeedsError, ParamsError, ReportError) as exc:
         return fail("campaign", str(exc), 2)
     sessions = generate_campaign(seeds)
     scores = score_all(names, base, sessions)
     reference = scores["no_history"]
     print(summary_table([headline(n, s, reference) for n, s in scores.items()]), end="")
+    sim_section = None
+    if args.sim:
+        started = time.perf_counter()
+        sim = score_all_sim(names, base, generate_campaign(sim_seeds))
+        wall_s = time.perf_counter() - started
+        print(sim_table(sim), end="")
+        print(f"lfr campaign: --sim took {wall_s:.1f} s wall time", file=sys.stderr)
+        sim_label = args.sim_seeds or f"the first {len(sim_seeds)} of {args.seeds}"
+        sim_section = _sim_section(sim_label, sim, wall_s)
     if args.report is None:
         return 0
     report = Path(args.report)
     plots = Path(args.plots) if args.plots else report.parent / "plots"
     command = f"lfr campaign --seeds {args.seeds} --report {args.report}"
+    if args.sim:
+        command += " --sim" + (f" --sim-seeds {args.sim_seeds}" if args.sim_seeds else "")
     try:
         write_plots(scores, plots)
-        report.write_text(_report_text(command, args.seeds, sessions, scores), encoding="utf-8")
+        text = _report_text(command, args.seeds, sessions, scores, sim_section)
+        report.write_text(text, encoding="utf-8")
     except OSError as exc:
         return fail("campaign", str(exc), 1)
     print(f"lfr campaign: report -> {report}, plots -> {plots}", file=sys.stderr)
     return 0
+
+
+def _sim_seeds(args: argparse.Namespace, seeds: list[int]) -> list[int]:
+    """The ``--sim`` seeds: ``--sim-seeds``, else the first 40 campaign seeds."""
+    if not args.sim:
+        return []
+    return parse_seeds(args.sim_seeds) if args.sim_seeds else seeds[:DEFAULT_SIM_SESSIONS]
 
 
 def _tuned_yaml(result: TuneResult, args: argparse.Namespace, held: MethodScore) -> str:
@@ -229,6 +302,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     camp.add_argument("--report", help="write the Markdown report here")
     camp.add_argument("--plots", help="plot directory (default: plots/ beside the report)")
+    camp.add_argument(
+        "--sim",
+        action="store_true",
+        help="also drive the simulated follower: collisions and near misses per method",
+    )
+    camp.add_argument(
+        "--sim-seeds",
+        help=f"seeds for --sim (default: the first {DEFAULT_SIM_SESSIONS} of --seeds)",
+    )
     camp.set_defaults(func=run_campaign)
     tun = subparsers.add_parser(
         "tune",

@@ -18,7 +18,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from services.intention.behavior_map import MOVE, OPERATE_ARM
 from services.intention.params import EstimatorParams
+from services.quality.closed_loop import SimScore
 from services.quality.metrics import MethodScore, avoid_comparison
 
 DEFAULT_METHODS = ("no_history", "paper", "conservative", "adaptive", "dwell_2", "dwell_9")
@@ -176,6 +178,29 @@ def by_since_table(scores: dict[str, MethodScore]) -> str:
         label = f"{lo:.0f}–{hi:.0f}" if hi != float("inf") else f"≥ {lo:.0f}"
         cells = [f"{_pct(short[n][k])} / {_pct(every[n][k])}" for n in names]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def sim_table(scores: dict[str, SimScore]) -> str:
+    """The ``--sim`` table: collisions, near misses and bursts that reached the actuators."""
+    lines = [
+        "| method | obstacle runs | collisions (runs) | near misses < 0.10 m"
+        " | median min clearance [m] | fixed: collisions / near misses"
+        " | moving: collisions / near misses | arm-work bursts reaching the actuators"
+        " | moving bursts reaching the actuators |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, s in scores.items():
+        kinds = []
+        for kind in ("fixed", "moving"):
+            runs = [o for o in s.obstacles if o.kind == kind]
+            hits = sum(o.collisions > 0 for o in runs)
+            kinds.append(f"{hits} / {sum(o.near_miss for o in runs)} (of {len(runs)})")
+        lines.append(
+            f"| {name} | {len(s.obstacles)} | {s.collisions()} ({s.runs_with_collision()})"
+            f" | {s.near_misses()} | {s.median_clearance_m():.2f} | {kinds[0]} | {kinds[1]}"
+            f" | {_share(s.reached(OPERATE_ARM))} | {_share(s.reached(MOVE))} |"
+        )
     return "\n".join(lines) + "\n"
 
 
