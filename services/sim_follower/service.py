@@ -36,6 +36,8 @@ from services.scenario import Scenario, ScenarioError, World, load_scenario, loo
 from services.sim_follower.simulator import SimParams, Simulator, Truth
 from services.sim_follower.world import clearance, discs_at
 
+# The real board's bootloader takes about 1 s; a short delay keeps reconnects quick.
+BOOT_DELAY_NS = 200_000_000
 NAME = "sim_follower"
 SUBSCRIBES = ()
 PUBLISHES = (SIM_TRUTH,)
@@ -239,11 +241,21 @@ def _loop(
 ) -> None:
     next_ns = time.monotonic_ns()
     ticks = 0
+    ready: tuple[int, bytes] | None = None  # (due, bytes) of the READY after a reset
     while not stop.is_set():
         mono = time.monotonic_ns()
         if link.accept():
-            link.write(b"\x00" + sim.connect(mono))  # a lone delimiter flushes line noise
-        link.write(sim.advance(link.read(), mono))
+            # A port open resets the Mega and READY comes after its boot; sent at once it
+            # could arrive while the host's serial open still flushes its input, and be lost.
+            ready = (mono + BOOT_DELAY_NS, b"\x00" + sim.connect(mono))  # 0x00 flushes noise
+        if ready is not None and mono >= ready[0]:
+            link.write(ready[1])
+            ready = None
+        if ready is None:
+            link.write(sim.advance(link.read(), mono))
+        else:  # still booting: the world moves on, the board neither listens nor talks
+            link.read()
+            sim.advance(b"", mono)
         if ticks % truth_every == 0:
             pub.put(truth_message(sim, sim.truth(now_ns()), pub, mono))
         ticks += 1
