@@ -59,6 +59,8 @@ def settings_from_args(args: argparse.Namespace) -> ReplaySettings:
         overrides["keys"] = tuple(args.keys)
     if args.robot is not None:
         overrides["target_robot_id"] = args.robot
+    if args.keep_stamps:
+        overrides["restamp"] = False
     return ReplaySettings(**{**base.model_dump(), **overrides})
 
 
@@ -121,5 +123,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument("--keys", nargs="+", metavar="PATTERN",
                         help="only keys matching these patterns (* one chunk, ** any)")
     parser.add_argument("--robot", metavar="ID", help="publish under lfr/<ID>/ instead")
+    parser.add_argument("--keep-stamps", action="store_true",
+                        help="publish the recorded stamps (default: moved to the replay time)")
     parser.add_argument("--config", help="settings YAML (default: $LFR_CONFIG_DIR/replay.yaml)")
     parser.set_defaults(func=_replay)

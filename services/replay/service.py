@@ -19,6 +19,7 @@ from pathlib import Path
 from pydantic import Field
 
 from services.common.bus import Bus
+from services.common.clock import now_ns
 from services.common.runner import DeviceUnavailable, main_for
 from services.common.settings import ServiceSettings
 from services.replay.source import (
@@ -28,6 +29,7 @@ from services.replay.source import (
     SourceError,
     Window,
     iter_recording,
+    restamp,
     schedule,
     window,
 )
@@ -53,6 +55,11 @@ class ReplaySettings(ServiceSettings):
     keys: tuple[str, ...] = Field(default=(), description="Key patterns (* and **); empty: all")
     target_robot_id: str | None = Field(
         default=None, pattern=r"^[a-z0-9_]+$", description="Publish under lfr/<this>/ instead"
+    )
+    restamp: bool = Field(
+        default=True,
+        description="Move the payloads' time stamps to the replay time, so live services "
+        "take them as fresh (false: publish the recorded bytes as they are)",
     )
 
 
@@ -114,7 +121,11 @@ def play(
             break
         if stop.is_set():
             break
-        bus.put_raw(item.message.key, item.message.payload, _encoding(item.message), block=True)
+        payload = item.message.payload
+        if settings.restamp:
+            # Keep each message as old, relative to now, as it was when it was recorded.
+            payload = restamp(payload, now_ns() - item.message.log_time_ns)
+        bus.put_raw(item.message.key, payload, _encoding(item.message), block=True)
         sent += 1
         now_s = time.monotonic()
         if progress is not None and now_s - last_report_s >= PROGRESS_PERIOD_S:

@@ -2,9 +2,10 @@
 /app/shipped-recordings) replayed into the live intention service.
 
 ``LFR_REPLAY_DIR=/app/shipped-recordings LFR_REPLAY_FILE=scenario3_obstacle.mcap`` selects it;
-the replay service republishes the recording's leader and follower keys (payloads unchanged)
-and the live intention service, a core service, answers on intention/estimate. The test joins
-the bus as a Zenoh client of the router's published loopback port.
+the replay service republishes the recording's leader and follower keys, their stamps moved to
+the replay time, and the live intention service, a core service, answers on
+intention/estimate. The test joins the bus as a Zenoh client of the router's published
+loopback port.
 """
 
 from __future__ import annotations
@@ -28,11 +29,11 @@ SHIPPED = Path(__file__).resolve().parents[2] / "recordings" / f"{NAME}.mcap"
 LISTEN_S = 10.0  # the replay's own start-up (imports, zenoh) is in the first seconds
 
 
-def recorded_force_stamps() -> set[int]:
+def recorded_force_seqs() -> set[int]:
     with SHIPPED.open("rb") as stream:
         reader = make_reader(stream)
         return {
-            json.loads(message.data)["header"]["stamp_ns"]
+            json.loads(message.data)["header"]["seq"]
             for _, _, message in reader.iter_messages(topics=[f"lfr/{ROBOT}/leader/force"])
         }
 
@@ -78,23 +79,20 @@ def test_shipped_recording_replayed_into_the_live_intention_service(replaying: B
     # The replay plays the recording's inputs, and only those (REPLAY_KEYS).
     assert {"leader/force", "leader/step_length", "follower/obstacle"} <= set(seen)
     assert "sim/truth" not in seen
-    recorded = recorded_force_stamps()
-    assert all(m["header"]["stamp_ns"] in recorded for m in seen["leader/force"])
+    forces = seen["leader/force"]
+    assert {m["header"]["seq"] for m in forces} <= recorded_force_seqs()
+    # Re-stamped to the replay time: fresh, not the recording's hour.
+    newest_s = max(m["header"]["stamp_ns"] for m in forces) / 1e9
+    assert abs(time.time() - newest_s) < LISTEN_S + 5.0
     # The live service answers at its 5 Hz from the replayed inputs: the force its estimates
-    # name is one of the recording's samples.
+    # name is one of the replayed samples.
     estimates = seen["intention/estimate"]
     assert len(estimates) >= 0.6 * 5 * LISTEN_S
     assert all(e["header"]["source"] == "intention" for e in estimates)
     named = [e["force_stamp_ns"] for e in estimates if e["force_stamp_ns"] is not None]
-    assert named and set(named) <= recorded
+    assert named and set(named) <= {m["header"]["stamp_ns"] for m in forces}
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="replay republishes payloads unchanged: their recorded stamps are older than "
-    "intention's max_input_age_s, so the live service can only answer stale stops "
-    "(needs a re-stamping option in services/replay)",
-)
 def test_replayed_estimates_are_fresh_and_follow_the_recording(replaying: Bus) -> None:
     estimates = listen(replaying, LISTEN_S)["intention/estimate"]
     fresh = [e for e in estimates if not e["stale"]]
