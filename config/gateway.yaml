@@ -13,6 +13,7 @@ link:
   backoff_initial_s: 0.5
   backoff_max_s: 8.0
 obstacle:
-  window_s: 0.25
+  window_s: 0.4      # least-squares slope over 0.4 s (~12 readings at 30 Hz): lag ~0.2 s
   max_gap_s: 0.5
   max_samples: 32
+  min_samples: 4     # no velocity from fewer readings (a target entering range, the 2 m edge)

@@ -13,8 +13,8 @@ frame, stamped with the follower's ``uptime_ms`` (u32, wraps). Per sensor:
   filter's effective time constant. Why not a raw difference: at 33 ms per ranging and a
   4–7 % standard deviation (ST datasheet Table 12), a two-point derivative at 1 m has a noise of
   about 2 m/s; the slope over ~8 samples in 0.25 s brings that to roughly 0.2–0.3 m/s.
-* With a single sample in the window the velocity is 0.0: one reading is no evidence of
-  motion, and the estimator needs a number.
+* With fewer than ``min_samples`` samples in the window (at least 2) the velocity is 0.0:
+  one or two readings are no evidence of motion, and the estimator needs a number.
 * A gap longer than ``max_gap_s`` between frames (or the follower's uptime going backwards,
   i.e. a reboot) restarts every sensor's history.
 """
@@ -43,6 +43,9 @@ class ObstacleParams:
     window_s: float = 0.25
     max_gap_s: float = 0.5
     max_samples: int = 32  # bound on history per sensor, whatever the telemetry rate
+    # Velocity is reported as 0 until the window holds this many samples: a target just
+    # entering range (or flickering at the 2 m edge) gives a slope from two noisy points.
+    min_samples: int = 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -113,7 +116,8 @@ def _sensor_step(
     distance_m = range_mm / 1000.0
     kept = tuple(s for s in history if t_s - s[0] < params.window_s)
     kept = (*kept, (t_s, distance_m))[-params.max_samples :]
-    return kept, distance_m, -slope(kept)
+    velocity = -slope(kept) if len(kept) >= params.min_samples else 0.0
+    return kept, distance_m, velocity
 
 
 def update(

@@ -141,3 +141,14 @@ def test_never_a_distance_for_invalid_and_history_bounded(
             assert (e.distance_m is None) == (not ob.is_valid_range(r, s))
             assert e.distance_m is None or e.distance_m < 8.19
         assert all(len(h) <= P.max_samples for h in tracker.history)
+
+
+def test_no_velocity_until_the_window_holds_min_samples() -> None:
+    params = ob.ObstacleParams(window_s=1.0, min_samples=4)
+    tracker = ob.ObstacleTracker()
+    velocities = []
+    for i, mm in enumerate((1000, 990, 980, 970, 960)):  # closing at 0.5 m/s (20 ms apart)
+        tracker, out = ob.update(tracker, (mm, mm, mm, mm), OK, i * 20, params)
+        velocities.append(out[0].approach_velocity_mps)
+    assert velocities[:3] == [0.0, 0.0, 0.0]
+    assert velocities[3] == pytest.approx(0.5) and velocities[4] == pytest.approx(0.5)
