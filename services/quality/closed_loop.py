@@ -31,6 +31,11 @@ Figures (``SimScore``)
       contact test); counted per obstacle run;
     - near miss: an obstacle run whose minimum clearance (footprint to obstacle) fell below
       ``near_miss_m`` = 0.10 m without any contact;
+    - off axis: a collision or near miss at whose moment (the step before the first contact,
+      else the step of the minimum clearance) the nearest of the four filtered ToF distances
+      exceeded the clearance by more than ``OFF_AXIS_MARGIN_M`` = 0.10 m, or no sensor saw
+      anything: the footprint met the obstacle away from where the sensors look (typically
+      a front corner of a turning follower; the sensors sit at the middles of the sides);
     - burst effects: whether a misoperation burst reached the actuators in its scoring
       window (burst start to 1 s after its end, as in ``metrics``): during intended arm work
       the outriggers commanded up or the wheels starting to turn; while moving, the
@@ -78,6 +83,7 @@ _DEPLOYED_REPORT = 2  # TELEMETRY outrigger state "deployed" (reference/hardware
 # Behaviors handed on when avoid is disabled: each avoid variant as its driving behavior.
 _NO_AVOID = {"avoid_during_movement": "move", "avoid_during_arm_operation": "operate_arm"}
 _MOVING_EPS = 1e-6  # [m/s]: below this an axis counts as standing
+OFF_AXIS_MARGIN_M = 0.10
 
 
 class ClosedLoopError(ValueError):
@@ -122,7 +128,8 @@ class Trace:
 
     Per-step arrays have ``len(session) * steps_per_sample`` entries, step ``j`` at
     ``j / world_hz`` s. ``clearance_m`` is NaN where no obstacle is in the world;
-    ``run_index`` is the obstacle run in the world (-1: none).
+    ``run_index`` is the obstacle run in the world (-1: none); ``sensed_m`` the nearest of
+    the gateway filter's four distances as the generator last saw them (NaN: none in range).
     """
 
     behavior: tuple[Behavior, ...]
@@ -137,6 +144,7 @@ class Trace:
     contact: BoolArray
     clearance_m: FloatArray
     run_index: npt.NDArray[np.int64]
+    sensed_m: FloatArray
 
 
 @dataclass(frozen=True, slots=True)
@@ -147,12 +155,20 @@ class ObstacleOutcome:
     collisions: int
     min_clearance_m: float | None
     near_miss_m: float
+    sensed_m: float | None = None
 
     @property
     def near_miss(self) -> bool:
         """Closer than ``near_miss_m`` without a contact."""
         m = self.min_clearance_m
         return self.collisions == 0 and m is not None and m < self.near_miss_m
+
+    @property
+    def off_axis(self) -> bool:
+        """A collision or near miss away from the sensors' axes (see the module docstring)."""
+        if not (self.collisions or self.near_miss) or self.min_clearance_m is None:
+            return False
+        return self.sensed_m is None or self.sensed_m > self.min_clearance_m + OFF_AXIS_MARGIN_M
 
 
 @dataclass(frozen=True, slots=True)
@@ -198,6 +214,10 @@ class SimScore:
     def near_misses(self) -> int:
         """Obstacle runs closer than the near-miss clearance without contact."""
         return sum(o.near_miss for o in self.obstacles)
+
+    def off_axis(self) -> int:
+        """Runs with a collision or near miss away from the sensors' axes."""
+        return sum(o.off_axis for o in self.obstacles)
 
     def median_clearance_m(self) -> float:
         """Median over runs of the minimum clearance [m]; NaN when none was measured."""
@@ -382,7 +402,7 @@ def run_session(
     sim.connect(0)
     run_of = _runs_by_sample(session)
     out = {k: np.zeros(n) for k in ("left", "right", "arm", "lift", "x", "y")}
-    gap = np.full(n, math.nan)
+    gap, sensed = np.full(n, math.nan), np.full(n, math.nan)
     deploy, touching = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     behaviors: list[Behavior] = []
     current = -1
@@ -409,6 +429,7 @@ def run_session(
         out["arm"][j], out["lift"][j] = robot.arm_mps, robot.lift_mps
         out["x"][j], out["y"][j] = robot.pose.x_m, robot.pose.y_m
         touching[j] = bool(sim.contacts)
+        sensed[j] = _nearest_m(loop.obstacles)
         if current >= 0:
             found = clearance(
                 robot.pose,
@@ -430,7 +451,15 @@ def run_session(
         touching,
         gap,
         np.repeat(run_of, per),
+        sensed,
     )
+
+
+def _nearest_m(obstacles: gen.ObstaclesView | None) -> float:
+    if obstacles is None:
+        return math.nan
+    found = [s.distance_m for s in obstacles.sensors if s.distance_m is not None]
+    return min(found) if found else math.nan
 
 
 def obstacle_outcomes(session: Session, trace: Trace, near_miss_m: float) -> list[ObstacleOutcome]:
@@ -440,10 +469,22 @@ def obstacle_outcomes(session: Session, trace: Trace, near_miss_m: float) -> lis
         mine = trace.run_index == i
         touching = trace.contact & mine
         began = int(np.count_nonzero(touching[1:] & ~touching[:-1])) + int(touching[0])
-        gaps = trace.clearance_m[mine]
-        gaps = gaps[np.isfinite(gaps)]
-        lowest = float(gaps.min()) if gaps.shape[0] else None
-        outcomes.append(ObstacleOutcome(run.kind, began, lowest, near_miss_m))
+        gaps = np.where(mine, trace.clearance_m, np.nan)
+        if not np.isfinite(gaps).any():
+            outcomes.append(ObstacleOutcome(run.kind, began, None, near_miss_m))
+            continue
+        # The step before the first contact: once inside, a sensor looks past the near face.
+        moment = max(int(np.argmax(touching)) - 1, 0) if began else int(np.nanargmin(gaps))
+        sensed = float(trace.sensed_m[moment])
+        outcomes.append(
+            ObstacleOutcome(
+                run.kind,
+                began,
+                float(np.nanmin(gaps)),
+                near_miss_m,
+                sensed if math.isfinite(sensed) else None,
+            )
+        )
     return outcomes
 
 

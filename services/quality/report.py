@@ -184,11 +184,12 @@ def by_since_table(scores: dict[str, MethodScore]) -> str:
 def sim_table(scores: dict[str, SimScore]) -> str:
     """The ``--sim`` table: collisions, near misses and bursts that reached the actuators."""
     lines = [
-        "| method | obstacle runs | collisions (runs) | near misses < 0.10 m"
+        "| method | obstacle runs | runs with a collision (contacts) | near misses < 0.10 m"
+        " | of these off the sensor axes"
         " | median min clearance [m] | fixed: collisions / near misses"
         " | moving: collisions / near misses | arm-work bursts reaching the actuators"
         " | moving bursts reaching the actuators |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, s in scores.items():
         kinds = []
@@ -197,8 +198,9 @@ def sim_table(scores: dict[str, SimScore]) -> str:
             hits = sum(o.collisions > 0 for o in runs)
             kinds.append(f"{hits} / {sum(o.near_miss for o in runs)} (of {len(runs)})")
         lines.append(
-            f"| {name} | {len(s.obstacles)} | {s.collisions()} ({s.runs_with_collision()})"
-            f" | {s.near_misses()} | {s.median_clearance_m():.2f} | {kinds[0]} | {kinds[1]}"
+            f"| {name} | {len(s.obstacles)} | {s.runs_with_collision()} ({s.collisions()})"
+            f" | {s.near_misses()} | {s.off_axis()} | {s.median_clearance_m():.2f}"
+            f" | {kinds[0]} | {kinds[1]}"
             f" | {_share(s.reached(OPERATE_ARM))} | {_share(s.reached(MOVE))} |"
         )
     return "\n".join(lines) + "\n"

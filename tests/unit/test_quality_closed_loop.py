@@ -121,6 +121,7 @@ def test_driving_into_a_box_collides_only_with_avoid_and_the_guards_disabled() -
     assert guarded.min_clearance_m > no_avoid.min_clearance_m > 0.10
     assert bare.collisions >= 1 and bare.min_clearance_m == 0.0
     assert not bare.near_miss
+    assert not bare.off_axis  # head on: the front sensor read the face until the contact
 
 
 def test_the_person_stops_short_and_only_the_unguarded_follower_reaches_it() -> None:
@@ -151,6 +152,16 @@ def test_the_box_is_placed_on_the_arc_the_follower_drives() -> None:
     trace = run(session, "no_history", UNGUARDED)
     assert trace.y_m.max() > 0.3  # it turned left
     assert score_session_sim(session, trace, UNGUARDED).obstacles[0].collisions >= 1
+
+
+def test_a_front_blocked_follower_still_turning_sweeps_its_corner_into_the_box() -> None:
+    # Measured behavior of the generator, not a wish: a front block leaves turning allowed,
+    # so with a box off the centre line the front corner meets it while the front sensor
+    # (front middle) still reads more than the clearance plus 0.10 m.
+    session = drive_at("fixed", 1.5, 0.0, 4.0)
+    hit = obstacle(session, "no_history", ClosedLoopConfig())
+    assert hit.collisions >= 1 and hit.off_axis
+    assert hit.sensed_m is not None and hit.sensed_m > 0.10
 
 
 def test_a_world_rate_that_does_not_divide_the_sample_period_is_refused() -> None:
