@@ -150,6 +150,7 @@ class _Gateway:
     last_status_ns: int = 0
     telemetry_frames: int = 0
     write_errors: int = 0
+    dropped_link_down: int = 0  # commands that came while the link was not running
 
     def __post_init__(self) -> None:
         self.ranges: Publisher[RangeReadings] = self.bus.publisher(RANGES)
@@ -234,6 +235,10 @@ class _Gateway:
     # --- commands -------------------------------------------------------------------
 
     def on_command(self, msg: MotionCommand, now: int) -> None:
+        if self.port is None or self.link.phase is not lk.Phase.RUNNING:
+            # Not "forwarded": nothing is written before READY, and the count must say so.
+            self.dropped_link_down += 1
+            return
         self.fw, forward = lk.on_command(self.fw, msg.header.stamp_ns, msg.deadline_ns, now)
         if forward:
             self.send(frame_from_command(msg), now)
@@ -260,6 +265,7 @@ class _Gateway:
             "forwarded": self.fw.forwarded, "dropped_late": self.fw.dropped_late,
             "dropped_reordered": self.fw.dropped_reordered, "stops_sent": self.fw.stops_sent,
             "reconnects": self.link.reconnects, "write_errors": self.write_errors,
+            "dropped_link_down": self.dropped_link_down,
         }  # fmt: skip
 
     def publish_status(self, now: int, state: DeviceState | None = None) -> None:

@@ -196,6 +196,24 @@ def test_no_port_reports_reconnecting_with_backoff(
             assert msg.state == "reconnecting" and "open failed" in msg.detail
 
 
+def test_commands_without_a_running_link_are_not_counted_as_forwarded(
+    make_bus: Callable[[str], Bus], robot_id: str, zenoh_settings: ZenohSettings,
+) -> None:  # fmt: skip
+    status = make_bus("probe").subscribe(FOLLOWER_LINK)
+    pub = make_bus("motion").publisher(MOTION_COMMAND)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # refused: the link never runs
+        with running(serve, settings_for(robot_id, zenoh_settings, port), make_bus(NAME)):
+            wait_for(lambda: last_status(status))
+            for _ in range(5):
+                pub.put(command(pub, deadline_in_s=1.0))
+                time.sleep(0.02)
+            msg = wait_for(lambda: (m := last_status(status))
+                           and m.counters.get("dropped_link_down", 0) >= 5 and m)  # fmt: skip
+            assert msg.counters["forwarded"] == 0
+
+
 def test_malformed_commands_counted_and_dropped(
     make_bus: Callable[[str], Bus], robot_id: str, zenoh_settings: ZenohSettings,
     follower: FakeFollower,
