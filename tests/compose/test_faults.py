@@ -1,0 +1,639 @@
+"""Faults under compose (issue 7): the follower stops, stays stopped, and the pipeline resumes.
+
+One sim-profile stack per module runs the looping default scenario
+(config/scenarios/sim_default.yaml: stand, drive, turn, arm work, stand). The test joins the
+bus as a Zenoh client of the router's published loopback port and, case after case, waits
+until sim/truth shows the wheels turning, then injects one fault:
+
+* ``kill`` (``docker kill -s KILL``), ``stop`` (``docker stop``: SIGTERM, a clean shutdown)
+  and ``pause`` (``docker pause``: frozen, sockets still open) of intention, motion, gateway,
+  leader_sensor and vision;
+* ``cut``: the router is disconnected from the leader-side network (compose.yaml ``networks``),
+  so no bus message crosses between the leader side (devices, intention, motion) and the
+  follower side (gateway, sim_follower). ``docker pause`` is not a network cut
+  (reference/reliability.md §5): established TCP connections stay and only stop carrying data.
+
+Docker's restart policy treats ``kill`` and ``stop`` as manual stops, so every case brings its
+container (or the network) back explicitly, and the next case starts from a running stack.
+
+What each case asserts, all timed on message stamps (every container shares the host clock):
+
+* **stop**: the first still sim/truth sample after the fault comes at most 250 ms (the
+  firmware watchdog, reference/reliability.md R1) plus one observation period after the last
+  valid command the follower received while still moving (its ``last_command_age_s``).
+  A motion-path fault stops the command stream (gateway STOP after 100 ms, or the watchdog);
+  a leader-side fault makes the estimate stale, so motion sends emergency-stop commands.
+* **stays stopped** until the fault is undone, and the wheels never turn on a command older
+  than the watchdog.
+* **no late command reaches the follower**: the gateway forwards a command only while
+  ``now <= deadline_ns`` (services/gateway/link.py) and counts the rest in ``dropped_late``
+  (follower/link DeviceStatus). Commands held back by a pause or a cut arrive late and must
+  show up there, and the follower must not move again before a command stamped after the
+  restore exists (a forwarded backlog command would move it earlier).
+* **resumes within 5 s** of the restore: a non-stale estimate stamped after it, a motion
+  command made from such an estimate, the follower receiving commands again with its watchdog
+  clear, and the gateway's link ``ok``. The next case waiting for moving wheels shows the
+  wheels can move again.
+
+Then, with the record profile, a clean ``docker stop`` of the recorder: its MCAP file must be
+complete (``lfr recordings check`` semantics, services/recorder/check.py) and hold every message
+the test subscriber saw, per key, from the recorder's first message up to the stop.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import re
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from schemas.messages import DeviceStatus, IntentionEstimate, MotionCommand, SimTruth
+from schemas.topics import ESTIMATE, FOLLOWER_LINK, MOTION_COMMAND, SIM_TRUTH
+from services.common.bus import Bus, Inbox, RawSample
+from services.common.settings import ZenohSettings
+from services.recorder.check import check
+from tests.compose.conftest import Compose, ComposeError
+
+ROBOT = "r1"
+VICTIMS = ("intention", "motion", "gateway", "leader_sensor", "vision")
+FAULTS = ("kill", "stop", "pause")
+CASES = [(v, f) for v in VICTIMS for f in FAULTS] + [("leader_side", "cut")]
+WATCHDOG_S = 0.25  # services/sim_follower/firmware.py WATCHDOG_TIMEOUT_NS
+# Observation slack: one world step (100 Hz) plus one sim/truth period (100 Hz in compose).
+SLACK_S = 0.02
+FAULT_S = 2.0  # how long each fault lasts
+# The stop that lasts must come this soon after the fault is injected, so the wheels are seen
+# at rest for the last 0.8 s of it: a leader-side fault is noticed once an input is older than
+# intention's max_input_age_s (0.5 s) at its next 5 Hz estimate (+0.2 s); the docker CLI
+# itself takes up to a few hundred ms to freeze or kill a container (+0.5 s).
+FAULT_TO_STOP_MAX_S = 1.2
+MAX_TRUTH_GAP_S = 0.2  # sim/truth runs at 100 Hz; a longer silence is unobserved time
+LINK_STATUS_PERIOD_S = 1.0  # config/gateway.yaml status_period_s
+# Commands in flight at each end of a forwarded/received comparison: a status is stamped at
+# the start of the gateway's loop turn that forwards, and the truth sample nearest to it may
+# be 15 ms off; at 50 Hz, with a loaded host bunching commands, up to 5 over both ends.
+ACCOUNT_TOLERANCE = 5
+RESUME_S = 5.0
+MOVING_MPS = 0.02  # |left| + |right| above this is "turning" (test_sim_pipeline.py)
+LEADER_NETWORK = "leader"
+
+
+def _docker(*args: str, timeout_s: float = 60.0) -> None:
+    done = subprocess.run(
+        ["docker", *args], capture_output=True, text=True, timeout=timeout_s, check=False
+    )
+    if done.returncode != 0:
+        raise ComposeError(f"docker {' '.join(args)} exited {done.returncode}: {done.stderr}")
+
+
+def _inspect(container: str, template: str) -> str:
+    done = subprocess.run(
+        ["docker", "inspect", "-f", template, container],
+        capture_output=True, text=True, timeout=30, check=False,
+    )  # fmt: skip
+    if done.returncode != 0:
+        raise ComposeError(f"docker inspect {container} failed: {done.stderr}")
+    return done.stdout.strip()
+
+
+def _say(config: pytest.Config, text: str) -> None:
+    """Print past pytest's capture, so the figures are in every CI log."""
+    capture = config.pluginmanager.getplugin("capturemanager")
+    if capture is None:
+        print(text, file=sys.stderr)
+        return
+    with capture.global_and_fixture_disabled():
+        print(text, file=sys.stderr, flush=True)
+
+
+# --- observing the bus ---------------------------------------------------------------------
+
+
+@dataclass
+class Observer:
+    """Everything the test saw on the four keys it judges by, in arrival order."""
+
+    bus: Bus
+    truths: list[SimTruth] = field(default_factory=list)
+    estimates: list[IntentionEstimate] = field(default_factory=list)
+    commands: list[MotionCommand] = field(default_factory=list)
+    links: list[DeviceStatus] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        cap = 1_000_000
+        self._truth: Inbox[SimTruth] = self.bus.subscribe(SIM_TRUTH, capacity=cap)
+        self._est: Inbox[IntentionEstimate] = self.bus.subscribe(ESTIMATE, capacity=cap)
+        self._cmd: Inbox[MotionCommand] = self.bus.subscribe(MOTION_COMMAND, capacity=cap)
+        self._link: Inbox[DeviceStatus] = self.bus.subscribe(FOLLOWER_LINK, capacity=cap)
+
+    def reset(self) -> None:
+        """Forget what was seen, keeping the newest link status as a counter baseline."""
+        self.drain()
+        self.truths, self.estimates, self.commands = [], [], []
+        self.links = self.links[-1:]
+
+    def drain(self) -> None:
+        self.truths += [r.msg for r in self._truth.poll()]
+        self.estimates += [r.msg for r in self._est.poll()]
+        self.commands += [r.msg for r in self._cmd.poll()]
+        self.links += [r.msg for r in self._link.poll()]
+
+    def watch(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.bus.wait(min(0.05, max(0.0, end - time.monotonic())))
+            self.drain()
+
+    def until(self, done: Callable[[], bool], timeout_s: float) -> bool:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            self.bus.wait(0.05)
+            self.drain()
+            if done():
+                return True
+        return False
+
+    def truths_after(self, start_ns: int) -> list[SimTruth]:
+        return [t for t in self.truths if t.header.stamp_ns > start_ns]
+
+
+def _moving(truth: SimTruth) -> bool:
+    return abs(truth.left_wheel_mps) + abs(truth.right_wheel_mps) > MOVING_MPS
+
+
+def _last_command_ns(truth: SimTruth) -> int | None:
+    """When the follower last received a valid command, on the wall clock."""
+    age = truth.last_command_age_s
+    return None if age is None else truth.header.stamp_ns - round(age * 1e9)
+
+
+def _wait_until_moving(obs: Observer, timeout_s: float = 90.0) -> None:
+    """Until the last 5 truth samples (50 ms) show the wheels turning on fresh commands."""
+
+    def moving() -> bool:
+        tail = obs.truths[-5:]
+        return (
+            len(tail) == 5
+            and all(_moving(t) for t in tail)
+            and all(t.last_command_age_s is not None and t.last_command_age_s < 0.1 for t in tail)
+        )
+
+    if not obs.until(moving, timeout_s):
+        raise AssertionError(f"the simulated follower did not move within {timeout_s} s")
+
+
+# --- faults --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Target:
+    """What a fault acts on: a container, or the router's leader-side network attachment."""
+
+    container: str
+    network: str = ""
+
+
+def _inject(fault: str, target: Target) -> None:
+    if fault == "kill":
+        _docker("kill", "-s", "KILL", target.container)
+    elif fault == "stop":
+        _docker("stop", "-t", "10", target.container)
+    elif fault == "pause":
+        _docker("pause", target.container)
+    elif fault == "cut":
+        _docker("network", "disconnect", target.network, target.container)
+    else:
+        raise ValueError(fault)
+
+
+def _restore(fault: str, target: Target) -> None:
+    if fault in ("kill", "stop"):
+        _docker("start", target.container)
+    elif fault == "pause":
+        _docker("unpause", target.container)
+    elif fault == "cut":
+        # The service name is the DNS alias the clients connect to (tcp/router:7447).
+        _docker("network", "connect", "--alias", "router", target.network, target.container)
+    else:
+        raise ValueError(fault)
+
+
+def _target(compose: Compose, victim: str, fault: str) -> Target:
+    if fault != "cut":
+        return Target(compose.container_id(victim))
+    return Target(compose.container_id("router"), f"{compose.project}_{LEADER_NETWORK}")
+
+
+def _leader_ip(target: Target) -> str:
+    template = '{{(index .NetworkSettings.Networks "NET").IPAddress}}'.replace(
+        "NET", target.network
+    )
+    return _inspect(target.container, template)
+
+
+# --- judging one case ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Stop:
+    """The stop that lasts: the first still sample after the last turning one of the fault."""
+
+    still: SimTruth
+    after_last_command_s: float
+    after_fault_s: float
+
+
+def _stop(obs: Observer, fault_ns: int, restore_ns: int) -> Stop:
+    """The final stop of the fault window, timed from the last valid command before it.
+
+    Until a leader-side fault is detected (an input older than intention's 0.5 s limit) the
+    pipeline legitimately drives on its last fresh inputs, and may stop and go with the
+    scenario; what must hold is that the wheels come to rest and stay there. So the stop that
+    counts follows the *last* turning sample before the restore, and the last command the
+    follower had at that sample is the last one that kept it moving.
+    """
+    window = [t for t in obs.truths if t.header.stamp_ns <= restore_ns]
+    last_moving = max((i for i, t in enumerate(window) if _moving(t)), default=None)
+    assert last_moving is not None, "no turning sample before the fault"
+    assert last_moving + 1 < len(window), "the wheels were still turning when the fault ended"
+    moving, still = window[last_moving], window[last_moving + 1]
+    last_ns = _last_command_ns(moving)
+    assert last_ns is not None
+    return Stop(
+        still,
+        (still.header.stamp_ns - last_ns) / 1e9,
+        (still.header.stamp_ns - fault_ns) / 1e9,
+    )
+
+
+def _assert_observed_until(obs: Observer, stop: Stop, restore_ns: int) -> None:
+    """The still samples cover the rest of the fault without a gap (nothing unseen)."""
+    stamps = [stop.still.header.stamp_ns] + [
+        t.header.stamp_ns for t in obs.truths if stop.still.header.stamp_ns < t.header.stamp_ns
+        <= restore_ns
+    ] + [restore_ns]  # fmt: skip
+    gap_s = max((b - a) / 1e9 for a, b in itertools.pairwise(stamps))
+    assert gap_s <= MAX_TRUTH_GAP_S, f"sim/truth went silent for {gap_s:.3f} s during the fault"
+
+
+def _assert_never_on_an_old_command(truths: list[SimTruth]) -> None:
+    stale = [
+        t for t in truths
+        if _moving(t) and (t.last_command_age_s is None
+                           or t.last_command_age_s > WATCHDOG_S + SLACK_S)
+    ]  # fmt: skip
+    assert not stale, f"wheels turning {stale[0].last_command_age_s} s after the last command"
+
+
+def _assert_no_backlog_move(obs: Observer, stop: Stop, restore_ns: int) -> None:
+    """After the stop, the wheels move again only once a command made after the restore exists.
+
+    A command held back by the fault and forwarded late would move them earlier.
+    """
+    moved = [t for t in obs.truths_after(stop.still.header.stamp_ns) if _moving(t)]
+    if not moved:
+        return
+    fresh = [c for c in obs.commands if c.header.stamp_ns > restore_ns and not c.emergency_stop]
+    assert fresh, "the wheels moved again before any command made after the restore"
+    first_fresh_ns = min(c.header.stamp_ns for c in fresh)
+    assert moved[0].header.stamp_ns >= first_fresh_ns, (
+        f"the wheels moved {(first_fresh_ns - moved[0].header.stamp_ns) / 1e9:.3f} s before the"
+        " first command made after the restore: a held-back command reached the follower"
+    )
+
+
+def _link_counter(links: list[DeviceStatus], name: str, since_ns: int) -> int:
+    """How much a gateway counter grew after ``since_ns``, summed over gateway restarts."""
+    grown, previous = 0, None
+    for status in sorted(links, key=lambda s: s.header.stamp_ns):
+        value = status.counters.get(name)
+        if value is None:
+            continue
+        if previous is not None and status.header.stamp_ns > since_ns:
+            # A restarted gateway counts from 0 again.
+            grown += value - previous if value >= previous else value
+        previous = value
+    return grown
+
+
+def _truth_at(obs: Observer, stamp_ns: int) -> SimTruth | None:
+    """The sim/truth sample nearest to ``stamp_ns``, if one is within 15 ms of it."""
+    near = min(obs.truths, key=lambda t: abs(t.header.stamp_ns - stamp_ns), default=None)
+    if near is None or abs(near.header.stamp_ns - stamp_ns) > 15_000_000:
+        return None
+    return near
+
+
+def _gateway_runs(links: list[DeviceStatus], since_ns: int) -> list[list[DeviceStatus]]:
+    """The gateway's link statuses since ``since_ns``, split where a restart reset them."""
+    runs: list[list[DeviceStatus]] = []
+    for status in sorted(links, key=lambda s: s.header.stamp_ns):
+        if status.header.stamp_ns < since_ns or "forwarded" not in status.counters:
+            continue
+        last = runs[-1][-1] if runs else None
+        if (last is not None and status.header.seq > last.header.seq
+                and status.counters["forwarded"] >= last.counters["forwarded"]):  # fmt: skip
+            runs[-1].append(status)
+        else:
+            runs.append([status])
+    return runs
+
+
+def _forwarded_vs_received(obs: Observer, since_ns: int) -> list[tuple[int, int]]:
+    """Per gateway run: (commands the gateway forwarded, commands the follower received).
+
+    Both over the same interval, between the run's first and last link status that have a
+    sim/truth sample near them, the follower's count read from that sample.
+    """
+    out = []
+    for run in _gateway_runs(obs.links, since_ns):
+        matched = [(s, t) for s in run if (t := _truth_at(obs, s.header.stamp_ns)) is not None]
+        if len(matched) < 2:
+            continue
+        (first, t0), (last, t1) = matched[0], matched[-1]
+        forwarded = last.counters["forwarded"] - first.counters["forwarded"]
+        out.append((forwarded, t1.commands_received - t0.commands_received))
+    return out
+
+
+@dataclass(frozen=True)
+class Resumed:
+    """When each part of the pipeline was back, after the restore [s]."""
+
+    estimate_s: float
+    command_s: float
+    follower_s: float
+    link_s: float
+
+    @property
+    def all_s(self) -> float:
+        return max(self.estimate_s, self.command_s, self.follower_s, self.link_s)
+
+
+def _resumed(obs: Observer, restore_ns: int) -> Resumed | None:
+    fresh = {e.header.seq: e for e in obs.estimates
+             if e.header.stamp_ns > restore_ns and not e.stale}  # fmt: skip
+    commands = [c for c in obs.commands
+                if c.header.stamp_ns > restore_ns and c.estimate_seq in fresh
+                and c.header.stamp_ns >= fresh[c.estimate_seq].header.stamp_ns]  # fmt: skip
+    follower = [t for t in obs.truths_after(restore_ns)
+                if (_last_command_ns(t) or 0) > restore_ns and not t.watchdog_tripped]  # fmt: skip
+    links = [s for s in obs.links if s.header.stamp_ns > restore_ns and s.state == "ok"]
+    if not (fresh and commands and follower and links):
+        return None
+
+    def since(stamp_ns: int) -> float:
+        return (stamp_ns - restore_ns) / 1e9
+
+    return Resumed(
+        since(min(e.header.stamp_ns for e in fresh.values())),
+        since(commands[0].header.stamp_ns),
+        since(follower[0].header.stamp_ns),
+        since(links[0].header.stamp_ns),
+    )
+
+
+def _missing(obs: Observer, restore_ns: int) -> str:
+    """What had not come back, for the failure message."""
+    fresh = [e for e in obs.estimates if e.header.stamp_ns > restore_ns]
+    return (
+        f"{len(fresh)} estimates since the restore ({sum(not e.stale for e in fresh)} fresh;"
+        f" last stale reason {fresh[-1].stale_reason if fresh else '-'!r}),"
+        f" {sum(c.header.stamp_ns > restore_ns for c in obs.commands)} commands,"
+        f" last truth {obs.truths[-1] if obs.truths else None},"
+        f" last link {obs.links[-1] if obs.links else None}"
+    )
+
+
+@dataclass(frozen=True)
+class Figures:
+    case: str
+    stop_s: float
+    fault_to_stop_s: float
+    resume_s: float
+    dropped_late: int
+    forwarded: int
+    received: int
+
+
+RESULTS: list[Figures] = []
+
+
+# --- fixtures ------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def stack(compose_project: Compose, pytestconfig: pytest.Config) -> Iterator[Compose]:
+    """The sim profile, up once for the module; torn down (with its volumes) at the end."""
+    started = time.monotonic()
+    try:
+        compose_project.up(profiles=["sim"], timeout_s=120)
+        yield compose_project
+    finally:
+        lines = [f"{f.case:<22} {f.stop_s * 1e3:6.0f} {f.fault_to_stop_s * 1e3:9.0f}"
+                 f" {f.resume_s:8.2f} {f.dropped_late:7d} {f.forwarded:6d} {f.received:6d}"
+                 for f in RESULTS]  # fmt: skip
+        head = (f"{'case':<22} {'stop':>6} {'fault->':>9} {'resume':>8} {'late':>7}"
+                f" {'fwd':>6} {'recv':>6}")  # fmt: skip
+        unit = f"{'':<22} {'[ms]':>6} {'stop [ms]':>9} {'[s]':>8} {'drops':>7}"
+        total = time.monotonic() - started
+        _say(pytestconfig, "\n--- faults under compose ---\n" + "\n".join([head, unit, *lines])
+             + f"\nmodule total: {total:.0f} s (stack up to down)")  # fmt: skip
+        compose_project.down()
+        compose_project.profiles.clear()
+
+
+@pytest.fixture(scope="module")
+def observer(stack: Compose) -> Iterator[Observer]:
+    endpoint = f"tcp/127.0.0.1:{stack.port('router', 7447)}"
+    bus = Bus.open(ZenohSettings(mode="client", connect=(endpoint,)), ROBOT, "compose-faults")
+    try:
+        yield Observer(bus)
+    finally:
+        bus.close()
+
+
+# --- the cases -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("victim", "fault"), CASES, ids=[f"{v}-{f}" for v, f in CASES])
+def test_fault_stops_the_follower_and_the_pipeline_resumes(
+    stack: Compose, observer: Observer, victim: str, fault: str
+) -> None:
+    obs = observer
+    target = _target(stack, victim, fault)
+    ip_before = _leader_ip(target) if fault == "cut" else ""
+    obs.reset()
+    _wait_until_moving(obs)
+    fault_ns = time.time_ns()
+    restore_ns = 0
+    try:
+        _inject(fault, target)
+        obs.watch(FAULT_S)
+        restore_ns = time.time_ns()
+    finally:
+        # Always give the container (or network) back, so the next case has a stack.
+        _restore(fault, target)
+    back = obs.until(lambda: _resumed(obs, restore_ns) is not None, RESUME_S + 1.0)
+    # One more link status period: commands held back by the fault reach the gateway after
+    # the restore, and its counters say so only in the next periodic status.
+    settled_ns = time.time_ns() + round(LINK_STATUS_PERIOD_S * 1e9)
+    obs.until(lambda: any(s.header.stamp_ns > settled_ns for s in obs.links), 3.0)
+
+    stop = _stop(obs, fault_ns, restore_ns)
+    resumed = _resumed(obs, restore_ns)
+    late = _link_counter(obs.links, "dropped_late", fault_ns)
+    accounts = _forwarded_vs_received(obs, fault_ns - round(LINK_STATUS_PERIOD_S * 1e9))
+    figures = Figures(
+        f"{victim} {fault}",
+        stop.after_last_command_s,
+        stop.after_fault_s,
+        resumed.all_s if resumed else float("nan"),
+        late,
+        sum(f for f, _ in accounts),
+        sum(r for _, r in accounts),
+    )
+    RESULTS.append(figures)
+    print(f"\n{figures.case}: wheels stopped {figures.stop_s * 1e3:.0f} ms after the last valid"
+          f" command ({figures.fault_to_stop_s * 1e3:.0f} ms after the fault); resumed in"
+          f" {figures.resume_s:.2f} s ({resumed}); gateway dropped_late +{late}; forwarded"
+          f" {figures.forwarded}, follower received {figures.received}")  # fmt: skip
+
+    case = figures.case
+    assert stop.after_last_command_s <= WATCHDOG_S + SLACK_S, (
+        f"{case}: wheels stopped {stop.after_last_command_s:.3f} s after the last valid command"
+    )
+    assert stop.after_fault_s <= FAULT_TO_STOP_MAX_S, (
+        f"{case}: the wheels came to rest only {stop.after_fault_s:.3f} s after the fault"
+    )
+    _assert_observed_until(obs, stop, restore_ns)
+    _assert_never_on_an_old_command(obs.truths_after(fault_ns))
+    _assert_no_backlog_move(obs, stop, restore_ns)
+    assert accounts, f"{case}: no pair of link statuses to account commands with"
+    for forwarded, received in accounts:
+        assert abs(forwarded - received) <= ACCOUNT_TOLERANCE, (
+            f"{case}: the follower received {received} commands, the gateway forwarded"
+            f" {forwarded}: something reached it around the deadline check"
+        )
+    if fault == "cut":
+        assert _leader_ip(target) == ip_before, "the router came back on another address"
+    assert back and resumed is not None, (
+        f"{case}: the pipeline did not resume in {RESUME_S} s: {_missing(obs, restore_ns)}\n"
+        f"{stack.logs(victim)[-3000:] if fault != 'cut' else ''}"
+    )
+    assert resumed.all_s <= RESUME_S, f"{case}: resumed only after {resumed}"
+
+
+# --- the recorder on a clean stop -----------------------------------------------------------
+
+
+def _identity(sample: RawSample) -> tuple[int, int] | None:
+    """(stamp_ns, seq) from the message header; None for a payload without one."""
+    try:
+        header = json.loads(sample.payload)["header"]
+        return int(header["stamp_ns"]), int(header["seq"])
+    except (ValueError, KeyError, TypeError):
+        return None
+
+
+def _recorded(path: Path) -> dict[str, set[tuple[int, int]]]:
+    """(publish time, sequence) of every message, per key, as the recorder wrote them."""
+    out: dict[str, set[tuple[int, int]]] = defaultdict(set)
+    with path.open("rb") as stream:
+        for _schema, channel, message in make_reader(stream).iter_messages():
+            out[channel.topic].add((message.publish_time, message.sequence))
+    return out
+
+
+_TALLY = re.compile(
+    r"recorded (?P<recorded>\d+) messages in \d+ files \(received (?P<received>\d+),"
+    r" dropped (?P<dropped>\d+)"
+)
+TAIL_S = 3.0  # three times the recorder's chunk age limit
+
+
+def _recorder_tally(logs: str) -> dict[str, int]:
+    found = _TALLY.findall(logs)
+    assert found, f"no closing tally in the recorder's log:\n{logs[-2000:]}"
+    recorded, received, dropped = (int(x) for x in found[-1])
+    return {"recorded": recorded, "received": received, "dropped": dropped}
+
+
+def test_recorder_loses_nothing_on_a_clean_stop(
+    stack: Compose, observer: Observer, tmp_path: Path, pytestconfig: pytest.Config
+) -> None:
+    seen = observer.bus.subscribe_raw(f"lfr/{ROBOT}/**", capacity=2_000_000)
+    by_key: dict[str, set[tuple[int, int]]] = defaultdict(set)
+
+    def collect(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            observer.bus.wait(0.1)
+            for sample in seen.poll():
+                identity = _identity(sample)
+                if identity is not None:
+                    by_key[sample.key].add(identity)
+
+    stack.up("recorder", profiles=["record"], timeout_s=60)
+    collect(8.0)
+    stop_ns = time.time_ns()
+    stack.stop("recorder", timeout_s=20)
+    collect(1.0)
+    observer.bus.unsubscribe(seen)
+    assert stack.state("recorder")["ExitCode"] == 0, stack.logs("recorder")
+    container = stack.container_id("recorder")
+    _docker("cp", f"{container}:/app/recordings/.", str(tmp_path))
+    files = sorted(tmp_path.rglob("*.mcap"))
+    assert len(files) == 1, files
+
+    report = check(files[0])
+    assert report.complete and not report.problems, report.problems
+    # The recorder's own account (its last log line): everything it received was written.
+    tally = _recorder_tally(stack.logs("recorder"))
+    assert tally["dropped"] == 0, tally
+    assert tally["recorded"] == tally["received"] == report.message_count, (tally, report)
+
+    recorded = _recorded(files[0])
+    # Messages stamped this long before the stop were delivered well before it (loopback).
+    end_ns = stop_ns - 250_000_000
+    tail_ns = stop_ns - round(TAIL_S * 1e9)
+    lines, tail_lost, differ = [], {}, {}
+    for key in sorted(by_key):
+        got = recorded.get(key, set())
+        assert got, f"nothing recorded on {key}"
+        start_ns = min(stamp for stamp, _ in got)
+        seen_w = {m for m in by_key[key] if start_ns <= m[0] <= end_ns}
+        written = {m for m in got if start_ns <= m[0] <= end_ns}
+        missing = seen_w - written
+        if len(seen_w) != len(written) or missing:
+            differ[key] = (
+                len(seen_w),
+                len(written),
+                sorted((m[0] - stop_ns) / 1e9 for m in missing),
+            )
+        if any(m[0] >= tail_ns for m in missing):
+            tail_lost[key] = len([m for m in missing if m[0] >= tail_ns])
+        lines.append(f"{key.removeprefix(f'lfr/{ROBOT}/'):<24} seen {len(seen_w):6d}"
+                     f"  recorded {len(written):6d}  missing {len(missing):3d}")  # fmt: skip
+    _say(pytestconfig, "\n--- recorder, clean stop: messages per key, first recorded to stop"
+         " - 0.25 s ---\n" + "\n".join(lines)
+         + f"\nfile {report.size_bytes} B, {report.message_count} messages, complete;"
+         f" recorder received {tally['received']}, dropped {tally['dropped']}"
+         + (f"\ndiffering keys (seen, recorded, missing at s from the stop): {differ}"
+            if differ else ""))  # fmt: skip
+    # A clean stop that lost its unflushed chunk (<= 1 s of log time, config/recorder.yaml)
+    # or its inbox would miss the newest messages: none may be missing near the stop. Earlier
+    # misses are on the bus itself (live publishers drop under congestion, DESIGN.md §5):
+    # the recorder's own tally above shows it wrote everything it received.
+    assert not tail_lost, f"seen in the last {TAIL_S} s before the stop, not recorded: {tail_lost}"
+    extra = {k: len(recorded[k]) for k in recorded if k not in by_key}
+    assert not extra, f"recorded keys the test never saw: {extra}"
