@@ -148,19 +148,7 @@ def test_publish_grants_are_the_registry_keys(subject: str) -> None:
     assert keys(subject, "declare_subscriber", "egress") == owned
 
 
-def _subscribe_cases() -> list[Any]:
-    recorder_gap = pytest.mark.xfail(
-        strict=True,
-        reason="router.json5 read_all grants lfr/** where recorder SUBSCRIBES says "
-        "lfr/<robot_id>/** (lfr/*/**): also the bare key 'lfr' and a subscription on lfr/**",
-    )
-    return [
-        pytest.param(s, marks=recorder_gap) if s == "recorder" else s
-        for s in sorted(set(SERVICES) - NO_IDENTITY)
-    ]
-
-
-@pytest.mark.parametrize("service", _subscribe_cases())
+@pytest.mark.parametrize("service", sorted(set(SERVICES) - NO_IDENTITY))
 def test_subscribe_grants_are_the_service_subscribes(service: str) -> None:
     wanted = {
         k.replace("<robot_id>", "*") if isinstance(k, str) else topic_key(k)
