@@ -2,9 +2,13 @@
 
 The port is whatever ``serial.serial_for_url(url, baudrate=460800, timeout=read_timeout_s)``
 returns: ``/dev/ttyACM0`` on hardware (460800 8N1, SPEC113 §2.1; ignored by USB-CDC) or
-``socket://host:port`` for the simulator. Reads ask for up to ``READ_CHUNK`` bytes and
-return after ``read_timeout_s`` with what has arrived (pyserial's ``in_waiting`` is 0/1 on
-``socket://``, so reads are never sized from it). All protocol logic lives in
+``socket://host:port`` for the simulator. A read returns as soon as bytes arrive, with all
+that have, or empty after ``read_timeout_s``: pyserial's own ``read(n)`` with a timeout waits
+for all ``n`` bytes or the whole timeout (a 5 ms wait at 1.2 kHz is a 2.5 ms mean delay on
+every frame), so the port is opened non-blocking and the wait is a ``select`` on its file
+descriptor (:class:`WaitingPort`; ``in_waiting`` is 0/1 on ``socket://``, so reads are never
+sized from it). A URL without a file descriptor (``loop://``, ``rfc2217://``) keeps
+pyserial's timeout read. All protocol logic lives in
 :class:`~services.leader_sensor.session.SensorSession`; this module only moves bytes, reads
 the monotonic clock and turns port failures into :class:`PortLost`.
 
@@ -16,6 +20,7 @@ frame of a read gets the read time; earlier ones are spaced back by the nominal 
 from __future__ import annotations
 
 import contextlib
+import select
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -53,13 +58,37 @@ class SerialPort(Protocol):
     def close(self) -> None: ...
 
 
+class WaitingPort:
+    """A non-blocking pyserial port whose ``read`` waits for the first byte, not for ``size``."""
+
+    def __init__(self, port: serial.SerialBase, fd: int, timeout_s: float) -> None:
+        self._port, self._fd, self._timeout_s = port, fd, timeout_s
+
+    def read(self, size: int = 1) -> bytes:
+        ready, _, _ = select.select([self._fd], [], [], self._timeout_s)
+        return bytes(self._port.read(size)) if ready else b""
+
+    def write(self, data: bytes, /) -> int | None:
+        written: int | None = self._port.write(data)
+        return written
+
+    def close(self) -> None:
+        self._port.close()
+
+
 def open_port(url: str, read_timeout_s: float) -> SerialPort:
     """Open a pyserial URL; :class:`PortLost` if it will not open."""
     try:
-        port: SerialPort = serial.serial_for_url(url, baudrate=BAUDRATE, timeout=read_timeout_s)
+        port = serial.serial_for_url(url, baudrate=BAUDRATE, timeout=0)
     except (serial.SerialException, OSError, ValueError) as exc:
         raise PortLost(f"{url}: {exc}") from exc
-    return port
+    try:
+        fd = int(port.fileno())
+    except (AttributeError, OSError, ValueError, serial.SerialException):
+        port.timeout = read_timeout_s
+        blocking: SerialPort = port
+        return blocking
+    return WaitingPort(port, fd, read_timeout_s)
 
 
 @dataclass(frozen=True, slots=True)
