@@ -80,7 +80,10 @@ def _watch(args: argparse.Namespace, bus: Bus) -> int:
 
 def run(args: argparse.Namespace) -> int:
     settings = ZenohSettings(
-        mode=args.mode, connect=tuple(args.connect), listen=("tcp/127.0.0.1:0",)
+        mode=args.mode,
+        connect=tuple(args.connect),
+        listen=("tcp/127.0.0.1:0",),
+        config_file=args.zenoh_config,
     )
     try:
         bus = Bus.open(settings, args.robot, source="watch")
@@ -105,6 +108,12 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
         help="zenoh endpoint to connect to (repeatable; default tcp/127.0.0.1:7447)",
     )
     parser.add_argument("--mode", choices=("peer", "client"), default="peer", help="session mode")
+    parser.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="zenoh JSON5 file applied first, e.g. a copy of config/zenoh/secure/client.json5"
+        " with a monitor certificate (docs/security.md)",
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

@@ -35,6 +35,7 @@ import json
 import queue
 import socket
 import subprocess
+import sys
 import time
 import uuid
 from collections.abc import Iterator
@@ -478,3 +479,24 @@ def test_plain_router_listens_on_loopback_only(compose: Compose) -> None:
         pytest.skip("this host has no non-loopback IPv4 address to try")
     with pytest.raises(OSError):
         socket.create_connection((address, port), timeout=2).close()
+
+
+def test_lfr_watch_joins_with_a_monitor_certificate(stack: Stack, tmp_path: Path) -> None:
+    """The operator's view across hosts: ``lfr watch --zenoh-config`` with the monitor key."""
+    client = tmp_path / "monitor-client.json5"
+    monitor_dir = stack.pki.good / "monitor"
+    client.write_text(CLIENT_FILE.read_text().replace("/run/lfr/tls/", f"{monitor_dir}/"))
+    base = [sys.executable, "-m", "services.cli", "watch", "sim/truth", "--count", "3"]
+    bus_args = ["--mode", "client", "--connect", stack.endpoint, "--timeout", "20"]
+    done = subprocess.run(
+        [*base, *bus_args, "--zenoh-config", str(client)],
+        capture_output=True, text=True, timeout=60, cwd=REPO_ROOT, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert len(done.stdout.strip().splitlines()) == 3, done.stdout
+    # Without the file it is a plain-TCP client of a TLS-only router: refused.
+    plain = subprocess.run(
+        [*base, *bus_args], capture_output=True, text=True, timeout=60, cwd=REPO_ROOT,
+        check=False,
+    )  # fmt: skip
+    assert plain.returncode != 0 and not plain.stdout.strip(), plain.stdout
