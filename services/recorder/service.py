@@ -118,6 +118,8 @@ def serve(settings: RecorderSettings, bus: Bus, stop: threading.Event) -> None:
             bus.wait(POLL_PERIOD_S)
             unstamped += sum(not _record(sink, schemas, raw) for raw in inbox.poll())
             sink.tick(now_ns())
+        # Undeclare first: then the last poll takes everything received, and the tally adds up.
+        bus.unsubscribe(inbox)
         unstamped += sum(not _record(sink, schemas, raw) for raw in inbox.poll())
     finally:
         sink.close()

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -15,6 +16,7 @@ import uuid
 from pathlib import Path
 from typing import Any
 
+import pytest
 from mcap.reader import make_reader
 
 from schemas.messages import (
@@ -188,3 +190,31 @@ def test_a_sigkilled_recorder_loses_at_most_about_one_second(
           f"force samples lost = {lost_s:.3f} s")
     assert 0 <= lost_s <= 1.2, lost_s
     assert force.message_count > 0
+
+
+def test_the_closing_tally_adds_up_when_stopped_mid_stream(
+    make_bus, robot_id, zenoh_settings, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Stopped while messages still arrive: everything it counted as received is in the file."""
+    directory = tmp_path / "rec"
+    settings = RecorderSettings(robot_id=robot_id, zenoh=zenoh_settings,
+                                sink=SinkParams(directory=directory, label="tally"))  # fmt: skip
+    stop_publishing = threading.Event()
+    sim = make_bus("sim")
+    with caplog.at_level("INFO", logger="recorder"):
+        with running(record, settings, make_bus("recorder")):
+            _wait_until_recording(sim, directory)
+            publisher = threading.Thread(
+                target=_publish_at_sim_rates, args=(sim, 30.0, stop_publishing), daemon=True
+            )
+            publisher.start()
+            time.sleep(1.0)
+        stop_publishing.set()  # only after the recorder stopped: it stops mid-stream
+        publisher.join(5)
+    [path] = list(directory.glob("*.mcap"))
+    tally = re.search(r"recorded (\d+) messages in \d+ files \(received (\d+), dropped (\d+)",
+                      caplog.text)  # fmt: skip
+    assert tally is not None, caplog.text
+    recorded, received, dropped = (int(g) for g in tally.groups())
+    assert dropped == 0
+    assert recorded == received == check(path).message_count
