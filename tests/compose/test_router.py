@@ -114,7 +114,9 @@ for pid in filter(str.isdigit, os.listdir("/proc")):
 def test_router_restarts_after_a_crash_and_carries_traffic_again(compose: Compose) -> None:
     compose.up("router")
     first_zid = logged_router_zid(compose)
-    compose.exec("router", "python", "-c", CRASH_ROUTER)
+    # The router's death ends the container, and with it this exec: 137 when that wins the race.
+    crash = compose.run("exec", "-T", "router", "python", "-c", CRASH_ROUTER, check=False)
+    assert crash.returncode in (0, 137), crash.stderr
     deadline = time.monotonic() + 30.0
     while compose.restart_count("router") == 0 and time.monotonic() < deadline:
         time.sleep(0.2)
