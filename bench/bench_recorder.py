@@ -16,9 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench_replay import sim_messages  # run as a script: bench/ is on sys.path
 from mcap.writer import Writer
 
+from bench.bench_replay import sim_messages
 from services.recorder.sink import McapSink, SchemaSpec, SinkParams
 
 
