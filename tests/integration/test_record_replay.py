@@ -136,7 +136,7 @@ def test_record_sim_rates_with_zero_loss_then_replay_into_a_second_prefix(
     second = "t" + uuid.uuid4().hex[:10]
     listener = make_bus("listener")
     raw = listener.subscribe_raw(f"lfr/{second}/**", capacity=2_000_000)  # polled after play
-    typed = Bus(listener.session, second, "listener").subscribe(STEP_LENGTH)
+    typed = Bus(listener.session, second, "listener").subscribe(STEP_LENGTH, capacity=1_000_000)
     replayer = make_bus("replay")
     time.sleep(0.5)  # discovery of the listener's subscriptions
     replay = ReplaySettings(robot_id=robot_id, zenoh=zenoh_settings, file=path, rate=4.0,
