@@ -235,8 +235,8 @@ class Compose:
         return int(out.rsplit(":", 1)[1])
 
 
-def _announce(config: pytest.Config, text: str) -> None:
-    """Print past pytest's output capture, so a skip of the whole suite is seen."""
+def announce(config: pytest.Config, text: str) -> None:
+    """Print past pytest's output capture: a skip of the whole suite, or a test's figures."""
     capture = config.pluginmanager.getplugin("capturemanager")
     if capture is None:
         print(text, file=sys.stderr)
@@ -250,7 +250,7 @@ def lfr_image(pytestconfig: pytest.Config) -> str:
     """The lfr image tag, built (with its base) unless LFR_COMPOSE_SKIP_BUILD=1."""
     reason = docker_unavailable_reason()
     if reason is not None:
-        _announce(pytestconfig, f"\n*** SKIPPING compose tests: {reason} ***")
+        announce(pytestconfig, f"\n*** SKIPPING compose tests: {reason} ***")
         pytest.skip(reason)
     tag = os.environ.get("LFR_IMAGE", "lfr:dev")
     if os.environ.get("LFR_COMPOSE_SKIP_BUILD") == "1":

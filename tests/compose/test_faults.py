@@ -46,7 +46,6 @@ import itertools
 import json
 import re
 import subprocess
-import sys
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
@@ -61,7 +60,7 @@ from schemas.topics import ESTIMATE, FOLLOWER_LINK, MOTION_COMMAND, SIM_TRUTH
 from services.common.bus import Bus, Inbox, RawSample
 from services.common.settings import ZenohSettings
 from services.recorder.check import check
-from tests.compose.conftest import Compose, ComposeError
+from tests.compose.conftest import Compose, ComposeError, announce
 
 ROBOT = "r1"
 VICTIMS = ("intention", "motion", "gateway", "leader_sensor", "vision")
@@ -103,16 +102,6 @@ def _inspect(container: str, template: str) -> str:
     if done.returncode != 0:
         raise ComposeError(f"docker inspect {container} failed: {done.stderr}")
     return done.stdout.strip()
-
-
-def _say(config: pytest.Config, text: str) -> None:
-    """Print past pytest's capture, so the figures are in every CI log."""
-    capture = config.pluginmanager.getplugin("capturemanager")
-    if capture is None:
-        print(text, file=sys.stderr)
-        return
-    with capture.global_and_fixture_disabled():
-        print(text, file=sys.stderr, flush=True)
 
 
 # --- observing the bus ---------------------------------------------------------------------
@@ -446,7 +435,7 @@ def stack(compose_project: Compose, pytestconfig: pytest.Config) -> Iterator[Com
                 f" {'fwd':>6} {'recv':>6}")  # fmt: skip
         unit = f"{'':<22} {'[ms]':>6} {'stop [ms]':>9} {'[s]':>8} {'drops':>7}"
         total = time.monotonic() - started
-        _say(pytestconfig, "\n--- faults under compose ---\n" + "\n".join([head, unit, *lines])
+        announce(pytestconfig, "\n--- faults under compose ---\n" + "\n".join([head, unit, *lines])
              + f"\nmodule total: {total:.0f} s (stack up to down)")  # fmt: skip
         compose_project.down()
         compose_project.profiles.clear()
@@ -624,7 +613,7 @@ def test_recorder_loses_nothing_on_a_clean_stop(
             tail_lost[key] = len([m for m in missing if m[0] >= tail_ns])
         lines.append(f"{key.removeprefix(f'lfr/{ROBOT}/'):<24} seen {len(seen_w):6d}"
                      f"  recorded {len(written):6d}  missing {len(missing):3d}")  # fmt: skip
-    _say(pytestconfig, "\n--- recorder, clean stop: messages per key, first recorded to stop"
+    announce(pytestconfig, "\n--- recorder, clean stop: messages per key, first recorded to stop"
          " - 0.25 s ---\n" + "\n".join(lines)
          + f"\nfile {report.size_bytes} B, {report.message_count} messages, complete;"
          f" recorder received {tally['received']}, dropped {tally['dropped']}"
