@@ -547,7 +547,11 @@ _TALLY = re.compile(
     r"recorded (?P<recorded>\d+) messages in \d+ files \(received (?P<received>\d+),"
     r" dropped (?P<dropped>\d+)"
 )
-TAIL_S = 3.0  # three times the recorder's chunk age limit
+TAIL_S = 1.0  # the recorder's chunk age limit (config/recorder.yaml): what a lost chunk holds
+# A clean stop that lost its last chunk or its inbox misses most of the final TAIL_S; the bus
+# dropping towards a starved recorder (live publishers drop under congestion, DESIGN.md §5)
+# costs a few percent, scattered. The final window must hold at least this share.
+TAIL_MIN_SHARE = 0.75
 
 
 def _recorder_tally(logs: str) -> dict[str, int]:
@@ -594,8 +598,9 @@ def test_recorder_loses_nothing_on_a_clean_stop(
     recorded = _recorded(files[0])
     # Messages stamped this long before the stop were delivered well before it (loopback).
     end_ns = stop_ns - 250_000_000
-    tail_ns = stop_ns - round(TAIL_S * 1e9)
-    lines, tail_lost, differ = [], {}, {}
+    tail_ns = end_ns - round(TAIL_S * 1e9)
+    lines, differ = [], {}
+    tail_seen = tail_written = 0
     for key in sorted(by_key):
         got = recorded.get(key, set())
         assert got, f"nothing recorded on {key}"
@@ -609,20 +614,23 @@ def test_recorder_loses_nothing_on_a_clean_stop(
                 len(written),
                 sorted((m[0] - stop_ns) / 1e9 for m in missing),
             )
-        if any(m[0] >= tail_ns for m in missing):
-            tail_lost[key] = len([m for m in missing if m[0] >= tail_ns])
+        tail_seen += sum(m[0] >= tail_ns for m in seen_w)
+        tail_written += sum(m[0] >= tail_ns for m in seen_w & written)
         lines.append(f"{key.removeprefix(f'lfr/{ROBOT}/'):<24} seen {len(seen_w):6d}"
                      f"  recorded {len(written):6d}  missing {len(missing):3d}")  # fmt: skip
     announce(pytestconfig, "\n--- recorder, clean stop: messages per key, first recorded to stop"
          " - 0.25 s ---\n" + "\n".join(lines)
          + f"\nfile {report.size_bytes} B, {report.message_count} messages, complete;"
          f" recorder received {tally['received']}, dropped {tally['dropped']}"
+         + f"\nfinal {TAIL_S} s before stop - 0.25 s: seen {tail_seen}, recorded {tail_written}"
          + (f"\ndiffering keys (seen, recorded, missing at s from the stop): {differ}"
             if differ else ""))  # fmt: skip
-    # A clean stop that lost its unflushed chunk (<= 1 s of log time, config/recorder.yaml)
-    # or its inbox would miss the newest messages: none may be missing near the stop. Earlier
-    # misses are on the bus itself (live publishers drop under congestion, DESIGN.md §5):
-    # the recorder's own tally above shows it wrote everything it received.
-    assert not tail_lost, f"seen in the last {TAIL_S} s before the stop, not recorded: {tail_lost}"
+    # The recorder's own tally above shows it wrote everything it received; a message the
+    # test saw but the recorder did not receive was dropped on the bus, not by the recorder.
+    assert tail_seen >= 500, f"too little traffic in the final {TAIL_S} s: {tail_seen}"
+    assert tail_written >= TAIL_MIN_SHARE * tail_seen, (
+        f"only {tail_written} of {tail_seen} messages of the final {TAIL_S} s recorded:"
+        " the clean stop lost its last chunk"
+    )
     extra = {k: len(recorded[k]) for k in recorded if k not in by_key}
     assert not extra, f"recorded keys the test never saw: {extra}"
