@@ -96,7 +96,7 @@ class _Capture:
 
     def __post_init__(self) -> None:
         self.zero_in: Inbox[ZeroRequest] = self.bus.subscribe(ZERO_FORCE)
-        self.force: Publisher[ForceSample] = self.bus.publisher(FORCE, express=True)
+        self.force: Publisher[ForceSample] = self.bus.publisher(FORCE)
         self.status: Publisher[DeviceStatus] = self.bus.publisher(FORCE_STATUS)
         self.counters = dict.fromkeys(("frames", "published", "reconnects", "zero_requests"), 0)
         p = self.settings.processing
