@@ -65,6 +65,9 @@ class FakeFollower:
     def _serve(self, conn: socket.socket) -> None:
         conn.settimeout(0.02)
         dec, seq, uptime = pr.Decoder(), 0, 0
+        # READY after a short boot, as a Mega's: pyserial's socket:// open flushes its input,
+        # so a READY sent at the accept can be discarded, costing the 3 s READY timeout.
+        time.sleep(0.05)
         conn.sendall(b"\x00" + pr.encode(pr.ReadyFrame(), seq))
         while not self._stop.is_set():
             try:
