@@ -84,6 +84,7 @@ class _Inbox(Generic[T]):
         self.received = 0
         self.dropped = 0
         self.subscriber: Any = None
+        self.closed = False  # set by Bus.unsubscribe: late callbacks are ignored
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         raw = RawSample(
@@ -93,6 +94,8 @@ class _Inbox(Generic[T]):
             recv_ns=now_ns(),
         )
         with self._wake:
+            if self.closed:
+                return
             self.received += 1
             if len(self._items) == self._items.maxlen:
                 self.dropped += 1
@@ -257,10 +260,17 @@ class Bus:
         return inbox
 
     def unsubscribe(self, inbox: _Inbox[Any]) -> None:
-        """Undeclare an inbox's subscriber; it receives nothing more."""
+        """Undeclare an inbox's subscriber; it receives nothing more once this returns.
+
+        A callback already under way may still run after ``undeclare``; the closed flag,
+        set under the inbox lock, makes it a no-op, so a last ``poll`` takes everything the
+        inbox counted as received.
+        """
         if inbox in self._inboxes:
             self._inboxes.remove(inbox)
             inbox.subscriber.undeclare()
+            with self._wake:
+                inbox.closed = True
 
     def put_raw(self, key: str, payload: bytes, encoding: str, *, block: bool = False) -> None:
         self.session.put(

@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import logging
 import threading
-import time
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
@@ -22,7 +21,7 @@ import yaml
 from pydantic import Field
 
 from schemas.topics import topic_by_schema
-from services.common.bus import Bus, RawInbox, RawSample
+from services.common.bus import Bus, RawSample
 from services.common.clock import now_ns
 from services.common.runner import main_for
 from services.common.settings import ServiceSettings, default_config_path
@@ -109,12 +108,6 @@ def _record(sink: McapSink, schemas: _Schemas, raw: RawSample) -> bool:
     return found.from_header
 
 
-def _after_quiet(inbox: RawInbox, quiet_s: float = 0.05) -> list[RawSample]:
-    """What lands within ``quiet_s`` after the inbox was found empty (late callbacks)."""
-    time.sleep(quiet_s)
-    return inbox.poll()
-
-
 def serve(settings: RecorderSettings, bus: Bus, stop: threading.Event) -> None:
     inbox = bus.subscribe_raw(f"lfr/{settings.robot_id}/{settings.keys}",
                               capacity=settings.inbox_capacity)
@@ -125,11 +118,9 @@ def serve(settings: RecorderSettings, bus: Bus, stop: threading.Event) -> None:
             bus.wait(POLL_PERIOD_S)
             unstamped += sum(not _record(sink, schemas, raw) for raw in inbox.poll())
             sink.tick(now_ns())
-        # Undeclare first, then drain until quiet: a callback already under way when the
-        # subscriber goes can still land, and the tally must count only what was written.
+        # Unsubscribe first: then the last poll takes everything received, and the tally adds up.
         bus.unsubscribe(inbox)
-        while batch := inbox.poll() or _after_quiet(inbox):
-            unstamped += sum(not _record(sink, schemas, raw) for raw in batch)
+        unstamped += sum(not _record(sink, schemas, raw) for raw in inbox.poll())
     finally:
         sink.close()
         log.info(
