@@ -185,7 +185,7 @@ def sim_table(scores: dict[str, SimScore]) -> str:
     """The ``--sim`` table: collisions, near misses and bursts that reached the actuators."""
     lines = [
         "| method | obstacle runs | runs with a collision (contacts) | near misses < 0.10 m"
-        " | of these off the sensor axes"
+        " | collisions or near misses off the sensor axes"
         " | median min clearance [m] | fixed: collisions / near misses"
         " | moving: collisions / near misses | arm-work bursts reaching the actuators"
         " | moving bursts reaching the actuators |",
