@@ -8,6 +8,8 @@ status_period_s: 1.0
 link:
   stale_after_s: 0.1
   stop_repeat_s: 0.1
+  command_max_age_s: 0.25   # a command stamped longer ago is never forwarded, whatever its deadline
+  clock_tolerance_s: 0.05   # nor one stamped further ahead (clocks: docs/reliability.md)
   ready_timeout_s: 3.0
   telemetry_timeout_s: 0.5
   backoff_initial_s: 0.5

@@ -27,5 +27,6 @@ params:
   force_max_age_s: 0.2
   obstacles_max_age_s: 0.3
   command_deadline_s: 0.1
+  clock_tolerance_s: 0.05       # an input stamped further ahead of now counts as stale
   outrigger_travel_s: 1.5       # assumed when follower/state is missing or stale
   max_step_s: 0.1

@@ -5,9 +5,13 @@ function returns a new frozen state, so the shell only performs the I/O it is to
 
 Forwarding (reference/reliability.md §1.1, R2 and R4):
 
-* A MotionCommand is forwarded only while ``now_ns <= deadline_ns``; later ones are dropped
-  and counted (``dropped_late``). One stamped before the last forwarded one is out of order
-  and dropped too (``dropped_reordered``): a late duplicate must never undo a newer command.
+* A MotionCommand is forwarded only while it is fresh by its stamp (at most
+  ``command_max_age_s`` old, at most ``clock_tolerance_s`` ahead of the gateway's clock:
+  ``dropped_stale``, ``dropped_future``) and ``now_ns <= deadline_ns`` (``dropped_late``), so
+  a stale command with a far deadline moves nothing. One stamped before the last
+  forwarded one is out of order and dropped too (``dropped_reordered``): a late duplicate
+  must never undo a newer command. The order is kept against ``min(stamp, now)`` of the last
+  forwarded command, so a stamp from the future cannot lock fresh commands out.
 * When nothing has been forwarded for ``stale_after_s`` (default 0.1 s, five periods at
   50 Hz), the stream is stale: send STOP, and repeat it every ``stop_repeat_s`` while it stays
   stale, so one lost STOP does not matter. The follower's own 250 ms watchdog stays the
@@ -28,6 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from enum import StrEnum
 
+from schemas.freshness import DEFAULT_CLOCK_TOLERANCE_S, Freshness, Verdict
 from services.gateway.protocol import PROTOCOL_VERSION
 
 NS_PER_S = 1_000_000_000
@@ -47,16 +52,30 @@ class LinkParams:
 
     stale_after_s: float = 0.1
     stop_repeat_s: float = 0.1
+    command_max_age_s: float = 0.25
+    clock_tolerance_s: float = DEFAULT_CLOCK_TOLERANCE_S
     ready_timeout_s: float = 3.0
     telemetry_timeout_s: float = 0.5
     backoff_initial_s: float = 0.5
     backoff_max_s: float = 8.0
 
     def __post_init__(self) -> None:
-        values = (self.stale_after_s, self.stop_repeat_s, self.ready_timeout_s,
-                  self.telemetry_timeout_s, self.backoff_initial_s)  # fmt: skip
+        values = (
+            self.stale_after_s,
+            self.stop_repeat_s,
+            self.ready_timeout_s,
+            self.telemetry_timeout_s,
+            self.backoff_initial_s,
+            self.command_max_age_s,
+        )
         if min(values) <= 0 or self.backoff_max_s < self.backoff_initial_s:
             raise ParamsError(f"timings must be > 0 and max >= initial back-off: {self}")
+        if self.clock_tolerance_s < 0:
+            raise ParamsError(f"clock_tolerance_s must be >= 0: {self}")
+
+    @property
+    def freshness(self) -> Freshness:
+        return Freshness(self.command_max_age_s, self.clock_tolerance_s)
 
 
 def _ns(seconds: float) -> int:
@@ -75,20 +94,29 @@ class Forwarder:
     last_stop_ns: int | None = None
     forwarded: int = 0
     dropped_late: int = 0
+    dropped_stale: int = 0
+    dropped_future: int = 0
     dropped_reordered: int = 0
     stops_sent: int = 0
 
 
 def on_command(
-    fw: Forwarder, stamp_ns: int, deadline_ns: int, now_ns: int
+    fw: Forwarder, stamp_ns: int, deadline_ns: int, now_ns: int, params: LinkParams
 ) -> tuple[Forwarder, bool]:
     """Decide one command: ``(new state, True to forward it now)``."""
+    verdict = params.freshness.judge(stamp_ns, now_ns)
+    if verdict is Verdict.STALE:
+        return replace(fw, dropped_stale=fw.dropped_stale + 1), False
+    if verdict is Verdict.FUTURE:
+        return replace(fw, dropped_future=fw.dropped_future + 1), False
     if now_ns > deadline_ns:
         return replace(fw, dropped_late=fw.dropped_late + 1), False
     if fw.last_stamp_ns is not None and stamp_ns < fw.last_stamp_ns:
         return replace(fw, dropped_reordered=fw.dropped_reordered + 1), False
-    new = replace(fw, last_forward_ns=now_ns, last_stamp_ns=stamp_ns, last_stop_ns=None,
-                  forwarded=fw.forwarded + 1)  # fmt: skip
+    # A stamp up to the tolerance ahead is accepted, but the order is kept from "now": a
+    # fresh command stamped after this moment must never be taken for an old one.
+    new = replace(fw, last_forward_ns=now_ns, last_stamp_ns=min(stamp_ns, now_ns),
+                  last_stop_ns=None, forwarded=fw.forwarded + 1)  # fmt: skip
     return new, True
 
 

@@ -239,7 +239,9 @@ class _Gateway:
             # Not "forwarded": nothing is written before READY, and the count must say so.
             self.dropped_link_down += 1
             return
-        self.fw, forward = lk.on_command(self.fw, msg.header.stamp_ns, msg.deadline_ns, now)
+        self.fw, forward = lk.on_command(
+            self.fw, msg.header.stamp_ns, msg.deadline_ns, now, self.settings.link
+        )
         if forward:
             self.send(frame_from_command(msg), now)
 
@@ -263,6 +265,7 @@ class _Gateway:
         return c | {
             "frames_accepted": self.decoder.accepted, "telemetry": self.telemetry_frames,
             "forwarded": self.fw.forwarded, "dropped_late": self.fw.dropped_late,
+            "dropped_stale": self.fw.dropped_stale, "dropped_future": self.fw.dropped_future,
             "dropped_reordered": self.fw.dropped_reordered, "stops_sent": self.fw.stops_sent,
             "reconnects": self.link.reconnects, "write_errors": self.write_errors,
             "dropped_link_down": self.dropped_link_down,

@@ -5,8 +5,9 @@ the reason) goes out. Every input must be present, valid and younger than ``max_
 otherwise the estimate is a stop and never uses stale data. Two more stops, for safety
 (docs/reliability.md):
 
-* an input stamped more than ``max_age_s`` *ahead* of now: its age would read as zero for
-  ever (a wrong clock, or a replay into a live prefix), so it could never go stale;
+* an input stamped more than ``clock_tolerance_s`` *ahead* of now: its age would read as
+  zero until the clock caught up (a wrong clock, or a replay into a live prefix), so it
+  could not go stale (the rule every consumer applies: schemas/freshness.py);
 * a force sample flagged ``over_rated_load``: beyond the sensor's rated range the reading
   no longer measures the operator's push (saturation at ±32000 counts, SPEC113 §6.1), and
   such a load on the grip means something other than operating is going on.
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from schemas.freshness import DEFAULT_CLOCK_TOLERANCE_S, Freshness, Verdict
 from schemas.messages import ForceSample, ObstacleState, StepLength
 from services.intention.estimator import EstimatorInputs
 
@@ -70,13 +72,13 @@ class FreezeWatch:
         return _age_s(self.since_ns, force.header.stamp_ns)
 
 
-def _timing_problem(name: str, stamp_ns: int, now_ns: int, max_age_s: float) -> str:
-    age = _age_s(stamp_ns, now_ns)
-    if age > max_age_s:
-        return f"{name}: {age:.2f} s old (limit {max_age_s:.2f} s)"
-    ahead_s = (stamp_ns - now_ns) / 1e9
-    if ahead_s > max_age_s:
-        return f"{name}: stamped {ahead_s:.2f} s in the future"
+def _timing_problem(name: str, stamp_ns: int, now_ns: int, freshness: Freshness) -> str:
+    verdict = freshness.judge(stamp_ns, now_ns)
+    if verdict is Verdict.STALE:
+        age = _age_s(stamp_ns, now_ns)
+        return f"{name}: {age:.2f} s old (limit {freshness.max_age_s:.2f} s)"
+    if verdict is Verdict.FUTURE:
+        return f"{name}: stamped {(stamp_ns - now_ns) / 1e9:.3f} s in the future"
     return ""
 
 
@@ -95,7 +97,7 @@ def _problem(
     step: StepLength | None,
     obstacle: ObstacleState | None,
     now_ns: int,
-    max_age_s: float,
+    freshness: Freshness,
     unchanged_s: float = 0.0,
     frozen_after_s: float | None = None,
 ) -> str:
@@ -104,7 +106,7 @@ def _problem(
     for name, msg in named:
         if msg is None:
             return f"{name}: none received"
-        timing = _timing_problem(name, msg.header.stamp_ns, now_ns, max_age_s)
+        timing = _timing_problem(name, msg.header.stamp_ns, now_ns, freshness)
         if timing:
             return timing
     assert force is not None and step is not None
@@ -125,6 +127,7 @@ def gather(
     *,
     unchanged_s: float = 0.0,
     frozen_after_s: float | None = None,
+    clock_tolerance_s: float = DEFAULT_CLOCK_TOLERANCE_S,
 ) -> Gathered:
     """Combine the newest messages into a sample taken at ``now_ns``.
 
@@ -133,7 +136,8 @@ def gather(
     """
     stamps = [m.header.stamp_ns for m in (force, step, obstacle) if m is not None]
     oldest = _age_s(min(stamps), now_ns) if stamps else None
-    reason = _problem(force, step, obstacle, now_ns, max_age_s, unchanged_s, frozen_after_s)
+    freshness = Freshness(max_age_s, clock_tolerance_s)
+    reason = _problem(force, step, obstacle, now_ns, freshness, unchanged_s, frozen_after_s)
     inputs = None
     if not reason:
         assert force is not None and step is not None and obstacle is not None

@@ -15,6 +15,7 @@ import time
 
 from pydantic import Field
 
+from schemas.freshness import DEFAULT_CLOCK_TOLERANCE_S
 from schemas.messages import IntentionEstimate, MisoperationEpisode
 from schemas.topics import ESTIMATE, FORCE, MISOPERATION, OBSTACLE, STEP_LENGTH
 from services.common.bus import Bus, Publisher
@@ -35,6 +36,11 @@ class IntentionSettings(ServiceSettings):
     rate_hz: float = Field(default=5.0, gt=0, le=2000, description="Estimate rate [Hz]")
     max_input_age_s: float = Field(
         default=0.5, gt=0, description="Inputs older than this give a stale stop [s]"
+    )
+    clock_tolerance_s: float = Field(
+        default=DEFAULT_CLOCK_TOLERANCE_S,
+        ge=0,
+        description="Inputs stamped further ahead of this host's clock give a stale stop [s]",
     )
     estimator_file: str = Field(
         default="estimator.yaml", description="Estimator parameters, relative to the config dir"
@@ -118,6 +124,7 @@ def serve(settings: IntentionSettings, bus: Bus, stop: threading.Event) -> None:
             settings.max_input_age_s,
             unchanged_s=freeze.unchanged_s(force),
             frozen_after_s=settings.frozen_force_after_s,
+            clock_tolerance_s=settings.clock_tolerance_s,
         )
         result = estimator.step(used.inputs, now)
         estimates.put(to_message(estimates, result, used))

@@ -26,7 +26,8 @@ Axes and the model per behavior (Table 2 of the paper names the five behaviors)
         deployed.
     ``avoid_during_arm_operation``
         wheels 0, lift 0, arm extension speed clipped to <= 0 (retracting allowed).
-    ``stop``, or an estimate older than ``estimate_max_age_s`` (or none yet)
+    ``stop``, or an estimate older than ``estimate_max_age_s``, stamped more than
+    ``clock_tolerance_s`` ahead of now (a wrong clock), or none yet
         every speed 0; outriggers keep their last command (retracting them under a load is
         what they are there to prevent).
 
@@ -72,6 +73,8 @@ from dataclasses import dataclass, replace
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
+
+from schemas.freshness import DEFAULT_CLOCK_TOLERANCE_S, Freshness
 
 SensorPosition = Literal["front", "back", "left", "right"]
 Outrigger = Literal["retract", "deploy"]
@@ -152,6 +155,11 @@ class MotionParams(BaseModel):
     )
     command_deadline_s: float = Field(
         default=0.1, gt=0, description="A command is valid for this long after its stamp [s]"
+    )
+    clock_tolerance_s: float = Field(
+        default=DEFAULT_CLOCK_TOLERANCE_S,
+        ge=0,
+        description="An input stamped further ahead than this counts as stale (a wrong clock) [s]",
     )
     outrigger_travel_s: float = Field(
         default=1.5, gt=0, description="Assumed outrigger deploy/retract time [s]"
@@ -299,12 +307,13 @@ def blocked_sensors(
     )
 
 
-def _age_ok(stamp_ns: int, now_ns: int, max_age_s: float) -> bool:
-    return now_ns - stamp_ns <= max_age_s * _NS_PER_S
+def _age_ok(stamp_ns: int, now_ns: int, max_age_s: float, p: MotionParams) -> bool:
+    """Fresh by the one rule every consumer applies (schemas/freshness.py)."""
+    return Freshness(max_age_s, p.clock_tolerance_s).is_fresh(stamp_ns, now_ns)
 
 
 def _fresh_force(force: ForceView | None, now_ns: int, p: MotionParams) -> ForceView | None:
-    if force is None or not _age_ok(force.stamp_ns, now_ns, p.force_max_age_s):
+    if force is None or not _age_ok(force.stamp_ns, now_ns, p.force_max_age_s, p):
         return None
     return force
 
@@ -312,7 +321,7 @@ def _fresh_force(force: ForceView | None, now_ns: int, p: MotionParams) -> Force
 def _fresh_obstacles(
     obstacles: ObstaclesView | None, now_ns: int, p: MotionParams
 ) -> ObstaclesView | None:
-    if obstacles is None or not _age_ok(obstacles.stamp_ns, now_ns, p.obstacles_max_age_s):
+    if obstacles is None or not _age_ok(obstacles.stamp_ns, now_ns, p.obstacles_max_age_s, p):
         return None
     return obstacles
 
@@ -426,7 +435,7 @@ def _plan(
     now_ns: int,
     p: MotionParams,
 ) -> _Plan:
-    stale = estimate is None or not _age_ok(estimate.stamp_ns, now_ns, p.estimate_max_age_s)
+    stale = estimate is None or not _age_ok(estimate.stamp_ns, now_ns, p.estimate_max_age_s, p)
     behavior = "stop" if estimate is None or stale else estimate.behavior
     if behavior not in _BEHAVIORS:
         raise UnknownBehaviorError(f"unknown behavior {behavior!r}")

@@ -232,3 +232,40 @@ def test_malformed_commands_counted_and_dropped(
         pub.put(command(pub))
         wait_for(lambda: follower.frames(pr.MotionFrame))
         wait_for(lambda: gw_bus.counters()["invalid"] == 2)
+
+
+def stamped_command(pub, stamp_ns: int, deadline_ns: int, left: float) -> MotionCommand:
+    return MotionCommand(header=pub.header(stamp_ns), left_wheel_mps=left, right_wheel_mps=0.0,
+                         lift_mps=0.0, arm_mps=0.0, outrigger="hold", behavior="move",
+                         deadline_ns=deadline_ns, estimate_seq=None)  # fmt: skip
+
+
+def test_fresh_gateway_forwards_no_stale_or_future_command_and_is_not_locked_out(
+    make_bus: Callable[[str], Bus], robot_id: str, zenoh_settings: ZenohSettings,
+    follower: FakeFollower,
+) -> None:  # fmt: skip
+    """Stamped 1 s ago with a deadline an hour away, or 10 s ahead: none reaches the
+    follower; fresh commands right after the future one do (no lock-out)."""
+    probe = make_bus("probe")
+    status = probe.subscribe(FOLLOWER_LINK)
+    motion = make_bus("motion")
+    pub = motion.publisher(MOTION_COMMAND)
+    cfg = settings_for(robot_id, zenoh_settings, follower.port)
+    hour_ns = 3600 * 10**9
+    with running(serve, cfg, make_bus(NAME)):
+        wait_for(lambda: (s := last_status(status)) is not None and s.state == "ok")
+        for _ in range(10):
+            now = now_ns()
+            pub.put(stamped_command(pub, now - 10**9, now + hour_ns, left=0.1))
+            pub.put(stamped_command(pub, now + 10 * 10**9, now + hour_ns, left=0.2))
+            time.sleep(0.01)
+        for _ in range(10):
+            pub.put(command(pub, left=0.3))
+            time.sleep(0.02)
+        wait_for(lambda: len(follower.frames(pr.MotionFrame)) >= 10)
+        time.sleep(0.2)
+        speeds = {f.left_wheel_mm_s for f in follower.frames(pr.MotionFrame)}
+        assert speeds == {300.0}, speeds
+        wait_for(lambda: (s := last_status(status)) is not None
+                 and s.counters.get("dropped_stale") == 10
+                 and s.counters.get("dropped_future") == 10, timeout_s=3.0)  # fmt: skip

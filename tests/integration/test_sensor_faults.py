@@ -273,5 +273,10 @@ def test_gather_stops_on_over_load_and_on_future_stamps() -> None:
     assert over.inputs is None and "rating" in over.stale_reason
     ahead = gather(_force(now + 2_000_000_000, 12.0), step, obstacle, now, 0.5)
     assert ahead.inputs is None and "future" in ahead.stale_reason
-    slightly = gather(_force(now + 100_000_000, 12.0), step, obstacle, now, 0.5)
-    assert slightly.inputs is not None  # clock offsets below the age limit are tolerated
+    slightly = gather(_force(now + 40_000_000, 12.0), step, obstacle, now, 0.5)
+    assert slightly.inputs is not None  # clock offsets within the 50 ms tolerance pass
+    beyond = gather(_force(now + 100_000_000, 12.0), step, obstacle, now, 0.5)
+    assert beyond.inputs is None and "future" in beyond.stale_reason
+    wider = gather(_force(now + 100_000_000, 12.0), step, obstacle, now, 0.5,
+                   clock_tolerance_s=0.2)  # fmt: skip
+    assert wider.inputs is not None

@@ -294,6 +294,15 @@ def test_stale_estimate_stops_everything() -> None:
     assert len([s for s in speeds if s > 0]) <= math.ceil(0.3 / P.emergency_decel_mps2 * 50)
 
 
+def test_estimate_from_the_future_is_stale_within_tolerance_is_not() -> None:
+    """An estimate stamped 10 s ahead would never age out: the generator treats it as stale."""
+    _, ahead = run("move", (20.0, 0.0, 0.0), 0.2, estimate_stamp_ns=10 * NS)
+    assert all(sp.estimate_stale and sp.forward_mps == 0.0 for sp in ahead)
+    skew_ns = round(P.clock_tolerance_s * NS) - 1
+    _, near = run("move", (20.0, 0.0, 0.0), 0.2, estimate_stamp_ns=skew_ns)
+    assert not any(sp.estimate_stale for sp in near)
+
+
 def test_no_estimate_at_all_is_stale() -> None:
     _, sp = step(GeneratorState(), None, ForceView(10, 0, 0, 0), clear(0), 0, P)
     assert sp.estimate_stale and sp.left_mps == 0.0 and sp.right_mps == 0.0
