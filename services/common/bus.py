@@ -5,6 +5,14 @@ subscriber callbacks on its own threads and forbids blocking or calling zenoh th
 callback here only appends the raw bytes to a bounded inbox and wakes the service thread.
 Decoding and validation happen in the service thread when it polls: a payload that fails
 validation is counted, logged (rate-limited) and dropped, and the service carries on.
+
+Publishers take priority, congestion control and express from the topic registry
+(:class:`schemas.topics.Qos`). A BLOCK put waits while the transmission queue towards a peer is
+full; zenoh waits at most ``transport/link/tx/queue/congestion_control/block/wait_before_close``
+and then closes that peer's transport ("Unable to push non droppable network message ...
+Closing transport!") and the put returns. Zenoh's default is 5 s; every session here sets
+:data:`BLOCK_WAIT_BEFORE_CLOSE_US`, so no service loop stalls longer than that behind a frozen
+subscriber (a killed one closes its socket and costs nothing).
 """
 
 from __future__ import annotations
@@ -21,7 +29,7 @@ import zenoh
 from pydantic import ValidationError
 
 from schemas.messages import Header, Message
-from schemas.topics import DEFAULT_ROBOT_ID, Topic, alive_key
+from schemas.topics import DEFAULT_ROBOT_ID, Qos, Topic, alive_key
 from services.common.clock import now_ns
 from services.common.settings import ZenohSettings
 
@@ -29,6 +37,14 @@ M = TypeVar("M", bound=Message)
 T = TypeVar("T")
 
 log = logging.getLogger(__name__)
+
+# The longest a BLOCK put may wait for room before zenoh gives that peer up [µs]. A live peer's
+# socket buffers take seconds of our traffic, so the queue fills only behind a reader stopped
+# for seconds; a frozen one then stalls the loop once for this long, and the robot stops
+# meanwhile (the gateway's 100 ms stream watchdog, the firmware's 250 ms one). Long enough that
+# a starved but live host never trips it: the longest put measured with the CPUs oversubscribed
+# is in docs/reliability.md, "QoS per key".
+BLOCK_WAIT_BEFORE_CLOSE_US = 500_000
 
 
 class BusError(Exception):
@@ -169,6 +185,8 @@ class Publisher(Generic[M]):
         self._source = source
         self._seq = 0
         self.sent = 0
+        self.last_seq: int | None = None  # of the last message put
+        self.longest_put_ns = 0  # a BLOCK put waits while the queue is full
 
     def header(self, stamp_ns: int | None = None) -> Header:
         """A header with the next sequence number; ``stamp_ns`` defaults to now."""
@@ -185,12 +203,23 @@ class Publisher(Generic[M]):
             raise TypeError(
                 f"{self.key} carries {self.topic.schema_name}, not {type(msg).__name__}"
             )
-        self._zpub.put(msg.model_dump_json().encode())
+        payload = msg.model_dump_json().encode()
+        start_ns = time.monotonic_ns()
+        self._zpub.put(payload)
+        self.longest_put_ns = max(self.longest_put_ns, time.monotonic_ns() - start_ns)
         self.sent += 1
+        header = getattr(msg, "header", None)  # every wire model has one; Message does not say so
+        self.last_seq = header.seq if isinstance(header, Header) else None
 
 
 def _cc(block: bool) -> zenoh.CongestionControl:
     return zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+
+
+def _priority(qos: Qos) -> zenoh.Priority:
+    # Same names and numbers in both enums; zenoh.Priority has no constructor from an int.
+    found: zenoh.Priority = getattr(zenoh.Priority, qos.priority.name)
+    return found
 
 
 def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
@@ -203,6 +232,10 @@ def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
     if settings.mode == "peer":
         config.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
     config.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
+    config.insert_json5(
+        "transport/link/tx/queue/congestion_control/block/wait_before_close",
+        json.dumps(BLOCK_WAIT_BEFORE_CLOSE_US),
+    )
     return config
 
 
@@ -218,6 +251,7 @@ class Bus:
         self.source = source
         self._wake = threading.Condition()
         self._inboxes: list[_Inbox[Any]] = []
+        self._publishers: list[Publisher[Any]] = []
         self._tokens: list[Any] = []
 
     @classmethod
@@ -233,16 +267,21 @@ class Bus:
     def key(self, topic: Topic[Any]) -> str:
         return topic.key(self.robot_id)
 
-    def publisher(
-        self, topic: Topic[M], *, express: bool = False, block: bool = False
-    ) -> Publisher[M]:
-        """``block=True`` waits for the network instead of dropping when its queue is full:
-        for replay and soaks, where every message counts; live control keeps dropping."""
+    def publisher(self, topic: Topic[M], *, qos: Qos | None = None) -> Publisher[M]:
+        """A publisher with the topic's QoS, or ``qos`` instead (e.g. ``topic.qos.blocking()``
+        for a replay or soak where every message counts)."""
+        qos = qos or topic.qos
         encoding = zenoh.Encoding.APPLICATION_JSON.with_schema(topic.schema_name)
         zpub = self.session.declare_publisher(
-            self.key(topic), encoding=encoding, express=express, congestion_control=_cc(block)
+            self.key(topic),
+            encoding=encoding,
+            priority=_priority(qos),
+            congestion_control=_cc(qos.block),
+            express=qos.express,
         )
-        return Publisher(topic, self.key(topic), zpub, self.source)
+        publisher = Publisher(topic, self.key(topic), zpub, self.source)
+        self._publishers.append(publisher)
+        return publisher
 
     def subscribe(
         self, topic: Topic[M], *, capacity: int = 1024, key: str | None = None
@@ -309,7 +348,17 @@ class Bus:
             totals["invalid"] += getattr(inbox, "invalid", 0)
         return totals
 
+    def published(self) -> list[tuple[str, int, int | None, float]]:
+        """Per publisher that sent: key, messages sent, the last seq sent, the longest put [ms]."""
+        return [
+            (p.key, p.sent, p.last_seq, p.longest_put_ns / 1e6) for p in self._publishers if p.sent
+        ]
+
     def close(self) -> None:
+        # The publishers' own account, for checking a recording against what was sent.
+        for key, sent, last_seq, longest_ms in self.published():
+            log.info("published %s: %d messages, last seq %s, longest put %.1f ms",
+                     key, sent, last_seq, longest_ms)  # fmt: skip
         for inbox in self._inboxes:
             if inbox.subscriber is not None:
                 inbox.subscriber.undeclare()

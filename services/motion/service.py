@@ -126,7 +126,7 @@ class _Inputs:
 
 def serve(settings: MotionSettings, bus: Bus, stop: threading.Event) -> None:
     inputs = _Inputs(bus)
-    out = bus.publisher(MOTION_COMMAND, express=True)
+    out = bus.publisher(MOTION_COMMAND)  # QoS from the topic registry
     period_s = 1.0 / settings.rate_hz
     state = gen.GeneratorState()
     next_s = time.monotonic()
