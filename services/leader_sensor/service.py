@@ -9,12 +9,13 @@ Config: config/leader_sensor.yaml — ``port`` (a pyserial URL: ``/dev/ttyACM0``
 ``socket://sim_leptrino:5760`` in the sim), ``session`` (start-up timing, retries),
 ``processing`` (zeroing, decimation), back-off limits.
 
-A lost port, a refused start-up or a stalled stream closes the port, publishes
-``reconnecting`` with the reason, and retries with exponential back-off; no forces are
-published meanwhile, so downstream inputs go stale and the estimator stops the robot. When
-the same sensor (same serial number) comes back, its zero offset is kept: the operator may
-be holding the grip, and zeroing under load would hide the push. A different sensor, or the
-first connection, zeroes afresh; so does a request on operator/zero_force.
+A lost port, a refused start-up or a stalled stream publishes ``reconnecting`` with the
+reason the moment it is seen, then closes the port (closing a ``socket://`` port sleeps
+0.3 s inside pyserial, which must not delay the news), and retries with exponential back-off;
+no forces are published meanwhile, so downstream inputs go stale and the estimator stops the
+robot. When the same sensor (same serial number) comes back, its zero offset is kept: the
+operator may be holding the grip, and zeroing under load would hide the push. A different
+sensor, or the first connection, zeroes afresh; so does a request on operator/zero_force.
 Header stamps are Unix-epoch times derived from the driver's monotonic frame stamps.
 """
 
@@ -93,6 +94,7 @@ class _Capture:
     closed: dict[str, int] = field(default_factory=dict)  # link counters of past connections
     zero: tuple[str, lp.Six] | None = None  # (sensor serial, offset) kept across reconnects
     last_status_ns: int = 0
+    reported: BaseException | None = None  # the fault already announced as reconnecting
 
     def __post_init__(self) -> None:
         self.zero_in: Inbox[ZeroRequest] = self.bus.subscribe(ZERO_FORCE)
@@ -115,16 +117,30 @@ class _Capture:
         self.publish_status("starting", f"opening {s.port}")
         driver = LeptrinoDriver(open_port(s.port, s.read_timeout_s), s.session)
         try:
-            info, rated = driver.start(s.startup_timeout_s, stop.is_set)
-            backoff.reset()
-            self.publish_status("ok", f"{info.model} {info.serial} fw {info.firmware}, "
-                                f"rated {rated.all}, output {info.output_rate}")  # fmt: skip
-            self._stream(driver, info.serial, rated, stop)
+            try:
+                info, rated = driver.start(s.startup_timeout_s, stop.is_set)
+                backoff.reset()
+                self.publish_status("ok", f"{info.model} {info.serial} fw {info.firmware}, "
+                                    f"rated {rated.all}, output {info.output_rate}")  # fmt: skip
+                self._stream(driver, info.serial, rated, stop)
+            except (PortLost, SessionError) as exc:
+                # Say so when it is seen; the port closes after (see the module docstring).
+                self._merge_counters(driver)
+                self.link_down(exc)
+                raise
         finally:
             driver.close()
             link = _link_counts(driver)
             self.closed = {k: self.closed.get(k, 0) + v for k, v in link.items()}
             self.counters.update(self.closed)
+
+    def link_down(self, exc: BaseException) -> None:
+        """Count a link fault and publish ``reconnecting`` for it, once."""
+        if exc is self.reported:
+            return
+        self.reported = exc
+        self.counters["reconnects"] += 1
+        self.publish_status("reconnecting", f"{type(exc).__name__}: {exc}")
 
     def _stream(
         self, driver: LeptrinoDriver, serial: str, rated: lp.RatedValues, stop: threading.Event
@@ -185,10 +201,9 @@ def serve(settings: LeaderSensorSettings, bus: Bus, stop: threading.Event) -> No
         except StartCancelled:
             break
         except (PortLost, SessionError) as exc:
-            cap.counters["reconnects"] += 1
+            cap.link_down(exc)  # a no-op when run_connection announced it already
             delay = backoff.next_delay()
             log.warning("force sensor link down (%s); retry in %.1f s", exc, delay)
-            cap.publish_status("reconnecting", f"{type(exc).__name__}: {exc}")
             stop.wait(delay)
     cap.publish_status("stopped")
 

@@ -167,9 +167,10 @@ class _Vision:
             return
         self.empty_reads += 1
         if self.empty_reads >= self.settings.lost_after_reads:
-            self.close()
             self.counts["reconnects"] += 1
+            # The fault leaves when it is seen; releasing a camera can take a while.
             self.set_state("fault", f"no frame in {self.empty_reads} reads", now)
+            self.close()
             self.schedule_reopen(now, "camera lost")
 
     # --- frames ---------------------------------------------------------------------

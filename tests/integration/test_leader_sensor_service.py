@@ -162,6 +162,24 @@ def test_lost_port_stops_forces_then_recovers(make_bus, robot_id, zenoh_settings
         assert listen.states[-1].counters["reconnects"] >= 1
 
 
+def test_reconnecting_leaves_within_50_ms_of_the_last_force_when_the_link_drops(
+    make_bus, robot_id, zenoh_settings, sim
+):
+    """The status goes out when the fault is seen, not after the port is closed (closing a
+    socket:// port sleeps 0.3 s in pyserial)."""
+    listen = Listener(make_bus("listener"))
+    with running(serve, settings_for(robot_id, zenoh_settings, sim.url), make_bus(NAME)):
+        listen.wait_force(lambda m: m.fx_n > 99.0)
+        sim.control("disconnect")
+        down = listen.wait_state("reconnecting")
+    before = [m.header.stamp_ns for m in listen.got if m.header.stamp_ns <= down.header.stamp_ns]
+    gap_ms = (down.header.stamp_ns - max(before)) / 1e6
+    print(f"reconnecting stamped {gap_ms:.1f} ms after the last force ({down.detail})")
+    assert "PortLost" in down.detail
+    assert 0 <= gap_ms <= 50.0
+    assert down.counters["reconnects"] == 1
+
+
 def test_missing_device_publishes_reconnecting_and_no_forces(make_bus, robot_id, zenoh_settings):
     listen = Listener(make_bus("listener"))
     url = f"socket://127.0.0.1:{free_tcp_port()}"
