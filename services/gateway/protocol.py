@@ -86,6 +86,10 @@ class Fault(IntFlag):
     TOF_FAILED = 0x0040  # a VL53L0X did not initialise or stopped answering
     RX_REJECTED = 0x0080  # firmware rejected a frame since the previous TELEMETRY
     LIMIT_REACHED = 0x0100  # an axis sits on a travel limit
+    # reset cause of the current boot (none set: external reset), latched until CLEAR_FAULTS
+    WATCHDOG_RESET = 0x0200  # the MCU was reset by its hardware watchdog
+    BROWN_OUT_RESET = 0x0400  # the supply dipped below the brown-out level
+    POWER_ON_RESET = 0x0800  # cold start: power applied, RAM lost
 
 
 class StopReason(IntEnum):
@@ -200,6 +204,14 @@ class FieldError(ProtocolError):
     reason = RejectReason.BAD_VALUE
 
 
+class StopReasonError(FieldError):
+    """A STOP whose reason byte is unknown (the follower still obeys it: Decoder(obey_bad_stop))."""
+
+    def __init__(self, message: str, seq: int = 0) -> None:
+        super().__init__(message)
+        self.seq = seq
+
+
 _HEADER = struct.Struct("<BH")
 _CRC = struct.Struct("<H")
 _MOTION = struct.Struct("<ffffBB")
@@ -212,7 +224,7 @@ _TELEMETRY_DATA = struct.Struct("<BH" + _TELEMETRY.format[1:])
 _BYTE_DATA = struct.Struct("<BHB")  # STOP and READY: header + one u8
 _MIN_BODY = _HEADER.size + _CRC.size
 _VALID_FLAGS = int(CommandFlags.EMERGENCY_STOP | CommandFlags.CLEAR_FAULTS)
-_VALID_FAULTS = (1 << 9) - 1
+_VALID_FAULTS = (1 << 12) - 1
 _MAX_OUTRIGGER = max(Outrigger)
 _MAX_OUTRIGGER_STATE = max(OutriggerState)
 _MAX_STOP_REASON = max(StopReason)
@@ -428,10 +440,9 @@ _SET_TELEMETRY = _slot_setters(TelemetryFrame)
 
 def _parse_motion(b: _Buffer, at: int) -> MotionFrame:
     left, right, lift, arm, outrigger, flags = _MOTION.unpack_from(b, at)
-    # NaN or ±inf in any term makes the sum NaN or ±inf, and that times 0 is NaN (!= 0);
-    # four binary32 values cannot overflow a double, so finite inputs always give 0.0.
-    if (left + right + lift + arm) * 0.0 != 0.0:
-        raise FieldError("non-finite float")
+    m = MAX_SPEED_MM_S  # chained comparisons are False for NaN as well as out of bounds
+    if not (-m <= left <= m and -m <= right <= m and -m <= lift <= m and -m <= arm <= m):
+        raise FieldError(f"speeds {left, right, lift, arm} not finite within ±{m} mm/s")
     if outrigger > _MAX_OUTRIGGER or flags & ~_VALID_FLAGS:
         raise FieldError(f"outrigger={outrigger} flags={flags:#x}")
     f = _new(MotionFrame)
@@ -447,8 +458,9 @@ def _parse_motion(b: _Buffer, at: int) -> MotionFrame:
 
 def _parse_telemetry(b: _Buffer, at: int) -> TelemetryFrame:
     v = _TELEMETRY.unpack_from(b, at)
-    if (v[8] + v[9] + v[10] + v[11]) * 0.0 != 0.0:  # finiteness, as in _parse_motion
-        raise FieldError("non-finite float")
+    m, x = MAX_SPEED_MM_S, MAX_POSITION_MM  # bounds and finiteness, as in _parse_motion
+    if not (-m <= v[8] <= m and -m <= v[9] <= m and -x <= v[10] <= x and -x <= v[11] <= x):
+        raise FieldError(f"telemetry floats {v[8:12]} not finite or out of bounds")
     outrigger, faults = v[12], v[13]
     if outrigger > _MAX_OUTRIGGER_STATE or faults & ~_VALID_FAULTS:
         raise FieldError(f"outrigger={outrigger} faults={faults:#x}")
@@ -470,7 +482,7 @@ def _parse_telemetry(b: _Buffer, at: int) -> TelemetryFrame:
 def _parse_stop(b: _Buffer, at: int) -> StopFrame:
     reason = b[at]
     if reason > _MAX_STOP_REASON:
-        raise FieldError(f"stop reason {reason}")
+        raise StopReasonError(f"stop reason {reason}", b[at - 2] | b[at - 1] << 8)
     return StopFrame(StopReason(reason))
 
 
@@ -486,6 +498,7 @@ _PARSERS: dict[int, tuple[FrameType, int, Callable[[_Buffer, int], Frame]]] = {
     FrameType.READY: (FrameType.READY, _READY.size, _parse_ready),
 }
 _tuple_new = tuple.__new__
+_EMERGENCY_STOP = StopFrame(StopReason.EMERGENCY)
 
 
 def _parse(b: _Buffer, at: int) -> Decoded:
@@ -527,9 +540,14 @@ class Decoder:
     Empty chunks (two delimiters in a row, or a leading delimiter sent to flush line noise)
     are ignored silently. A run longer than MAX_ENCODED_LEN is dropped up to the next
     delimiter and counted once as OVERFLOW, so the buffer never exceeds that bound.
+
+    ``obey_bad_stop`` (the follower's receiver): a STOP whose only fault is an unknown reason
+    byte is counted as BAD_VALUE *and* returned as ``StopFrame(StopReason.EMERGENCY)``,
+    because a frame asking to stop is obeyed even when its reason is unknown.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, obey_bad_stop: bool = False) -> None:
+        self.obey_bad_stop = obey_bad_stop
         self._buf = bytearray()
         self._discarding = False
         self.rejected: Counter[RejectReason] = Counter()
@@ -565,6 +583,11 @@ class Decoder:
                 continue
             try:
                 out.append(_parse(_unstuff_short(chunk), 1))
+            except StopReasonError as exc:
+                self.rejected[exc.reason] += 1
+                if self.obey_bad_stop:
+                    out.append(_tuple_new(Decoded, (exc.seq, _EMERGENCY_STOP)))
+                continue
             except ProtocolError as exc:
                 self.rejected[exc.reason] += 1
                 continue

@@ -3,15 +3,24 @@
 Protocol: docs/protocol.md (version 1), codec ``services.gateway.protocol``. The behaviour:
 
 * **Boot** (power-on, or a port open resetting the Mega): every motor stopped, the
-  outriggers held, READY (seq 0) sent once.
-* **MOTION_COMMAND** (valid frames only): its set-points become the motor targets (mm/s on
-  the wire, m/s here) and it re-arms the watchdog; the EMERGENCY_STOP flag instead stops every
-  axis (hard stop) while still re-arming the watchdog, because the host is alive and asking
-  for a stop. A valid command without the flag clears EMERGENCY_STOP and WATCHDOG_TRIPPED.
-* **STOP**: every axis stops at once (hard stop) and EMERGENCY_STOP is set until the next
-  valid MOTION_COMMAND. STOP does not re-arm the watchdog (docs/protocol.md §3.2).
-* **Watchdog**: when ``now - last valid MOTION_COMMAND >= 250 ms`` (or no command since boot)
-  every motor is hard-stopped and WATCHDOG_TRIPPED is set. It is evaluated at every
+  outriggers held, READY (seq 0) sent once; last command seq 0xFFFF and WATCHDOG_TRIPPED
+  until the first accepted command. The reset cause (fault bits 9-11) latches until
+  CLEAR_FAULTS.
+* **MOTION_COMMAND**: a valid one whose ``seq_delta(seq, last accepted)`` is in
+  ``[-STALE_SEQ_WINDOW, 0]`` is a duplicate or reordered old frame: dropped and counted
+  (RX_REJECTED), no re-arm, except that an EMERGENCY_STOP flag in it is still obeyed. The
+  first command after boot is accepted whatever its seq. An accepted command's set-points
+  become the motor targets (mm/s on the wire, m/s here) and it re-arms the watchdog; the
+  EMERGENCY_STOP flag instead stops every axis (hard stop) while still re-arming the watchdog,
+  because the host is alive and asking for a stop. An accepted command without the flag
+  clears EMERGENCY_STOP and WATCHDOG_TRIPPED; CLEAR_FAULTS clears the latched bits.
+* **STOP**: every axis stops at once and EMERGENCY_STOP is set until the next accepted
+  MOTION_COMMAND. STOP does not re-arm the watchdog (docs/protocol.md §3.2). A STOP with an
+  unknown reason is counted as bad_value and obeyed all the same.
+* **Wrong direction**: a valid TELEMETRY or READY sent to the follower is dropped and counted
+  as unknown_type (the firmware only knows host -> follower types).
+* **Watchdog**: when ``now - last accepted MOTION_COMMAND >= 250 ms`` (or no command since
+  boot) every motor is hard-stopped and WATCHDOG_TRIPPED is set. It is evaluated at every
   :meth:`Firmware.control` call, so the stop lands at most one control period after the
   250 ms mark (0 ms late when the control tick falls on it).
 * **TELEMETRY** at a fixed rate (30 Hz default: one VL53L0X 33 ms timing budget per reading),
@@ -38,11 +47,18 @@ from services.gateway.protocol import (
     TelemetryFrame,
     encode,
     next_seq,
+    seq_delta,
 )
 from services.sim_follower.robot import STOPPED, ActuatorTargets, OutriggerCommand, RobotState
 from services.sim_follower.world import RangeReading
 
 WATCHDOG_TIMEOUT_NS = 250_000_000
+STALE_SEQ_WINDOW = 32  # a MOTION seq_delta in [-32, 0] from the last accepted is dropped
+NO_COMMAND_SEQ = 0xFFFF  # last_command_seq before the first accepted command of a boot
+RESET_CAUSES = Fault.WATCHDOG_RESET | Fault.BROWN_OUT_RESET | Fault.POWER_ON_RESET
+LATCHED_FAULTS = (
+    Fault.WHEEL_DRIVER | Fault.LIFT_DRIVER | Fault.ARM_DRIVER | Fault.OUTRIGGER_DRIVER
+) | RESET_CAUSES
 DEFAULT_TELEMETRY_HZ = 30.0
 _NS_PER_S = 1_000_000_000
 _OUTRIGGER_COMMAND: dict[Outrigger, OutriggerCommand] = {
@@ -94,22 +110,32 @@ class Firmware:
         self.commands_received = 0  # valid MOTION_COMMANDs over every boot (for ground truth)
         self._reset(0)
 
-    def _reset(self, now_ns: int) -> None:
+    def _reset(self, now_ns: int, reset_cause: Fault = Fault.NONE) -> None:
+        if reset_cause & ~RESET_CAUSES:
+            raise FirmwareError(f"reset_cause={reset_cause!r} is not a reset-cause bit")
         self.boot_ns = now_ns
-        self.decoder = Decoder()
+        self.decoder = Decoder(obey_bad_stop=True)
         self.targets: ActuatorTargets = STOPPED
         self.last_command_ns: int | None = None
-        self.last_command_seq = 0
+        self.last_command_seq = NO_COMMAND_SEQ
+        self.latched = Fault(reset_cause)
+        self.stale_dropped = 0  # MOTION_COMMANDs dropped by the ordering rule
+        self.wrong_direction = 0  # valid follower -> host frames sent to us (unknown_type)
         self.emergency_stop = False
         self.stop_frames = 0
+        self.commands_this_boot = 0
         self.tx_seq = 0
         self.telemetry_sent = 0
         self._rejected_reported = 0
         self._last_now_ns = now_ns
 
-    def boot(self, now_ns: int) -> bytes:
-        """Reset everything (a Mega reset) and return the READY frame to send."""
-        self._reset(now_ns)
+    def boot(self, now_ns: int, reset_cause: Fault = Fault.NONE) -> bytes:
+        """Reset everything (a Mega reset) and return the READY frame to send.
+
+        ``reset_cause``: bits 9-11 of the fault word (none: an external reset, what a port
+        open does to a Mega).
+        """
+        self._reset(now_ns, reset_cause)
         return self._send(ReadyFrame())
 
     def _send(self, frame: ReadyFrame | TelemetryFrame) -> bytes:
@@ -131,10 +157,28 @@ class Firmware:
                 self._on_motion(frame, decoded.seq, now_ns)
             elif isinstance(frame, StopFrame):
                 self._stop()
-            # TELEMETRY and READY from the host are valid frames in the wrong direction:
-            # nothing to do, and they must not re-arm the watchdog.
+            else:  # TELEMETRY or READY: valid, wrong direction; counted as unknown_type
+                self.wrong_direction += 1
+
+    @property
+    def rejected_total(self) -> int:
+        """Frames rejected by the receiver, the ordering rule or the direction check."""
+        return self.decoder.rejected_total + self.stale_dropped + self.wrong_direction
+
+    def _is_stale(self, seq: int) -> bool:
+        if self.commands_this_boot == 0:
+            return False  # the first command after boot is accepted whatever its seq
+        return -STALE_SEQ_WINDOW <= seq_delta(seq, self.last_command_seq) <= 0
 
     def _on_motion(self, frame: MotionFrame, seq: int, now_ns: int) -> None:
+        if self._is_stale(seq):
+            self.stale_dropped += 1
+            if frame.flags & CommandFlags.EMERGENCY_STOP:
+                self._stop()  # a stop is obeyed even from an old frame
+            return
+        self.commands_this_boot += 1
+        if frame.flags & CommandFlags.CLEAR_FAULTS:
+            self.latched = Fault.NONE
         self.last_command_ns = now_ns
         self.last_command_seq = seq
         self.commands_received += 1
@@ -176,12 +220,12 @@ class Firmware:
 
     def faults(self, now_ns: int, robot: RobotState) -> Fault:
         """The fault bits as of ``now_ns``."""
-        bits = Fault.NONE
+        bits = self.latched
         if self.watchdog_tripped(now_ns):
             bits |= Fault.WATCHDOG_TRIPPED
         if self.emergency_stop:
             bits |= Fault.EMERGENCY_STOP
-        if self.decoder.rejected_total > self._rejected_reported:
+        if self.rejected_total > self._rejected_reported:
             bits |= Fault.RX_REJECTED
         if robot.at_limit:
             bits |= Fault.LIMIT_REACHED
@@ -211,7 +255,7 @@ class Firmware:
             uptime_ms=((now_ns - self.boot_ns) // 1_000_000) & 0xFFFF_FFFF,
             last_command_seq=self.last_command_seq,
         )  # fmt: skip
-        self._rejected_reported = self.decoder.rejected_total
+        self._rejected_reported = self.rejected_total
         # Next slot strictly after now: a late caller skips missed slots instead of bursting.
         elapsed_ns = now_ns - self.boot_ns
         self.telemetry_sent = max(

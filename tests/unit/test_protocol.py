@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import binascii
+import json
 import math
 import struct
 from dataclasses import replace
+from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
@@ -356,3 +359,98 @@ def test_feed_never_raises_and_buffer_stays_bounded(chunks: list[bytes]) -> None
     for c in chunks:
         dec.feed(c)
         assert len(dec._buf) <= p.MAX_ENCODED_LEN
+
+
+# --- firmware/vectors.json: the golden vectors the firmware's C tests read too ----------
+
+VECTORS = json.loads(
+    (Path(__file__).resolve().parents[2] / "firmware" / "vectors.json").read_text()
+)
+_KINDS: dict[str, type] = {
+    "motion": p.MotionFrame,
+    "stop": p.StopFrame,
+    "telemetry": p.TelemetryFrame,
+    "ready": p.ReadyFrame,
+}
+
+
+def _frame_of(kind: str, fields: dict[str, object]) -> p.Frame:
+    args = {k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()}
+    frame = _KINDS[kind](**args)
+    assert isinstance(frame, p.MotionFrame | p.StopFrame | p.TelemetryFrame | p.ReadyFrame)
+    return frame
+
+
+def _named(decoded: list[p.Decoded]) -> list[str]:
+    by_value = {(f["seq"], _frame_of(f["kind"], f["fields"])): f["name"] for f in VECTORS["frames"]}
+    names = []
+    for d in decoded:
+        name = by_value.get((d.seq, d.frame))
+        if name is None and d.frame == p.StopFrame(p.StopReason.EMERGENCY):
+            name = f"stop_emergency_{d.seq:04x}"
+        names.append(name or f"unnamed {d}")
+    return names
+
+
+def test_vectors_cover_every_type_and_reason() -> None:
+    assert {f["type"] for f in VECTORS["frames"]} == {int(t) for t in p.FrameType}
+    reasons = {r["host_reason"] for r in VECTORS["rejected"]} - {None}
+    assert reasons == {str(r) for r in p.RejectReason}
+    assert binascii.crc_hqx(VECTORS["crc_check"]["ascii"].encode(), 0xFFFF) == 0x29B1
+
+
+@pytest.mark.parametrize("vec", VECTORS["frames"], ids=lambda v: v["name"])
+def test_vector_frame_encodes_and_decodes(vec: dict[str, Any]) -> None:
+    frame = _frame_of(vec["kind"], vec["fields"])
+    assert p.encode_body(frame, vec["seq"]).hex() == vec["body"]
+    assert p.encode(frame, vec["seq"]).hex() == vec["wire"]
+    assert (
+        crc_ccitt_false_bitwise(h(vec["body"])[:-2]) == struct.unpack("<H", h(vec["body"])[-2:])[0]
+    )
+    assert p.Decoder().feed(h(vec["wire"])) == [p.Decoded(vec["seq"], frame)]
+
+
+@pytest.mark.parametrize("vec", VECTORS["rejected"], ids=lambda v: v["name"])
+def test_vector_rejected_chunk_has_its_reason(vec: dict[str, Any]) -> None:
+    dec = p.Decoder()
+    out = dec.feed(h(vec["wire"]))
+    if vec["host_reason"] is None:
+        assert len(out) == 1 and dec.rejected_total == 0
+    else:
+        assert out == [] and dec.rejected == {p.RejectReason(vec["host_reason"]): 1}
+
+
+@pytest.mark.parametrize("vec", VECTORS["streams"], ids=lambda v: v["name"])
+def test_vector_stream_host_decoder(vec: dict[str, Any]) -> None:
+    for step in (len(h(vec["wire"])), 1, 7):  # one feed, byte by byte, odd slices
+        data, dec, out = h(vec["wire"]), p.Decoder(), []
+        for i in range(0, len(data), step):
+            out += dec.feed(data[i : i + step])
+        assert _named(out) == vec["host"]["frames"]
+        assert dict(dec.rejected) == vec["host"]["rejected"]
+
+
+def test_decoder_obey_bad_stop_returns_an_emergency_stop_and_counts_it() -> None:
+    bad = _wire_of_body(_with_crc(h("02 42 00 09")))
+    dec = p.Decoder(obey_bad_stop=True)
+    assert dec.feed(bad) == [p.Decoded(0x0042, p.StopFrame(p.StopReason.EMERGENCY))]
+    assert dec.rejected == {p.RejectReason.BAD_VALUE: 1}
+    assert p.Decoder().feed(bad) == []
+
+
+@pytest.mark.parametrize("speed", [10_000.001, -10_000.001, 3.0e38])
+def test_decoder_rejects_speeds_beyond_the_protocol_bound(speed: float) -> None:
+    wire = _wire_of_body(_with_crc(MOTION_HDR + struct.pack("<ffffBB", 0, 0, speed, 0, 0, 0)))
+    dec = p.Decoder()
+    assert dec.feed(wire) == [] and dec.rejected == {p.RejectReason.BAD_VALUE: 1}
+    edge = _wire_of_body(_with_crc(MOTION_HDR + struct.pack("<ffffBB", 0, 0, 10_000.0, 0, 0, 0)))
+    assert len(p.Decoder().feed(edge)) == 1
+
+
+def test_reset_cause_fault_bits_round_trip_and_bit_12_is_reserved() -> None:
+    causes = p.Fault.WATCHDOG_RESET | p.Fault.BROWN_OUT_RESET | p.Fault.POWER_ON_RESET
+    assert int(causes) == 0x0E00
+    t = replace(TELEMETRY, faults=causes | p.Fault.WATCHDOG_TRIPPED)
+    assert p.Decoder().feed(p.encode(t, 1)) == [p.Decoded(1, t)]
+    with pytest.raises(p.EncodeError):
+        p.encode(replace(TELEMETRY, faults=p.Fault(0x1000)), 1)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import binascii
+
 import numpy as np
 import pytest
 
@@ -15,10 +17,19 @@ from services.gateway.protocol import (
     ReadyFrame,
     StopFrame,
     TelemetryFrame,
+    cobs_encode,
     encode,
 )
 from services.scenario import Wall, World
-from services.sim_follower.firmware import WATCHDOG_TIMEOUT_NS, ClockError, Firmware
+from services.sim_follower.firmware import (
+    NO_COMMAND_SEQ,
+    RESET_CAUSES,
+    STALE_SEQ_WINDOW,
+    WATCHDOG_TIMEOUT_NS,
+    ClockError,
+    Firmware,
+    FirmwareError,
+)
 from services.sim_follower.robot import RobotState
 from services.sim_follower.simulator import SimParams, Simulator, TimeError
 from services.sim_follower.world import Pose2D, RangeReading
@@ -135,8 +146,14 @@ def test_telemetry_fields() -> None:
     fw = Firmware()
     fw.boot(T0)
     fw.receive(motion(seq=77), T0)
-    robot = RobotState(Pose2D(0, 0, 0), left_mps=0.1, right_mps=-0.05, lift_m=0.12,
-                       arm_m=0.0035, outrigger_fraction=1.0)
+    robot = RobotState(
+        Pose2D(0, 0, 0),
+        left_mps=0.1,
+        right_mps=-0.05,
+        lift_m=0.12,
+        arm_m=0.0035,
+        outrigger_fraction=1.0,
+    )
     readings = (RangeReading("front", 350, 0, 0.35), *READINGS[1:])
     (tele,) = frames(fw.telemetry(T0 + 123 * MS, robot, readings))
     assert isinstance(tele, TelemetryFrame)
@@ -243,3 +260,107 @@ def test_simulator_rejects_time_going_backwards() -> None:
     s.advance(b"", T0 + 10 * MS)
     with pytest.raises(TimeError):
         s.advance(b"", T0)
+
+
+# --- settled protocol points (docs/protocol.md §5) --------------------------------------
+
+ROBOT = RobotState(Pose2D(0, 0, 0))
+
+
+def _telemetry(fw: Firmware, now_ns: int) -> TelemetryFrame:
+    (tele,) = frames(fw.telemetry(now_ns, ROBOT, READINGS))
+    assert isinstance(tele, TelemetryFrame)
+    return tele
+
+
+def test_before_any_command_last_seq_is_ffff_and_watchdog_tripped() -> None:
+    fw = Firmware()
+    fw.boot(T0)
+    tele = _telemetry(fw, T0)
+    assert tele.last_command_seq == NO_COMMAND_SEQ == 0xFFFF
+    assert tele.faults & Fault.WATCHDOG_TRIPPED
+
+
+def test_first_command_after_boot_is_accepted_whatever_its_seq() -> None:
+    for seq in (0, 0xFFFF, 0x8000):
+        fw = Firmware()
+        fw.boot(T0)
+        fw.receive(motion(seq=seq), T0)
+        assert fw.last_command_seq == seq and not fw.control(T0).watchdog_tripped
+
+
+def test_duplicate_and_reordered_commands_are_dropped_and_counted() -> None:
+    fw = Firmware()
+    fw.boot(T0)
+    fw.receive(motion(left=100.0, seq=100), T0)
+    fw.receive(motion(left=300.0, seq=100), T0 + 100 * MS)  # duplicate
+    fw.receive(motion(left=300.0, seq=100 - STALE_SEQ_WINDOW), T0 + 110 * MS)  # old
+    assert fw.stale_dropped == 2 and fw.last_command_seq == 100
+    assert fw.control(T0 + 120 * MS).targets.left_mps == pytest.approx(0.1)
+    assert fw.control(T0 + WATCHDOG_TIMEOUT_NS).watchdog_tripped  # drops did not re-arm
+    assert _telemetry(fw, T0 + WATCHDOG_TIMEOUT_NS).faults & Fault.RX_REJECTED
+
+
+@pytest.mark.parametrize("seq", [101, 100 - STALE_SEQ_WINDOW - 1, 0, 40_000])
+def test_anything_outside_the_window_is_accepted(seq: int) -> None:
+    """A restarted host (seq 0 again) or a large jump never locks the follower out."""
+    fw = Firmware()
+    fw.boot(T0)
+    fw.receive(motion(seq=100), T0)
+    fw.receive(motion(left=300.0, seq=seq), T0 + 10 * MS)
+    assert fw.stale_dropped == 0 and fw.last_command_seq == seq
+    assert fw.control(T0 + 10 * MS).targets.left_mps == pytest.approx(0.3)
+
+
+def test_window_works_across_the_seq_wrap() -> None:
+    fw = Firmware()
+    fw.boot(T0)
+    fw.receive(motion(seq=3), T0)
+    fw.receive(motion(seq=0xFFFE), T0 + MS)  # 5 behind across the wrap
+    assert fw.stale_dropped == 1 and fw.last_command_seq == 3
+
+
+def test_stale_frame_with_emergency_flag_still_stops() -> None:
+    fw = Firmware()
+    fw.boot(T0)
+    fw.receive(motion(seq=10), T0)
+    fw.receive(motion(seq=9, flags=CommandFlags.EMERGENCY_STOP), T0 + MS)
+    c = fw.control(T0 + MS)
+    assert c.emergency_stop and c.hard_stop and fw.stale_dropped == 1
+    assert fw.last_command_ns == T0
+
+
+def test_stop_with_unknown_reason_stops_and_is_counted() -> None:
+    fw = Firmware()
+    fw.boot(T0)
+    fw.receive(motion(seq=1), T0)
+    data = bytes([2, 5, 0, 9])  # STOP seq 5 reason 9
+    body = data + binascii.crc_hqx(data, 0xFFFF).to_bytes(2, "little")
+    fw.receive(cobs_encode(body) + b"\x00", T0 + MS)
+    c = fw.control(T0 + MS)
+    assert c.emergency_stop and c.hard_stop and fw.stop_frames == 1
+    assert _telemetry(fw, T0 + MS).faults & Fault.RX_REJECTED
+
+
+def test_wrong_direction_frames_are_counted_as_rejected_and_do_not_rearm() -> None:
+    fw = Firmware()
+    fw.boot(T0)
+    fw.receive(motion(seq=1), T0)
+    fw.receive(encode(ReadyFrame(), 0), T0 + 200 * MS)
+    assert fw.wrong_direction == 1
+    assert fw.control(T0 + WATCHDOG_TIMEOUT_NS).watchdog_tripped
+    assert _telemetry(fw, T0 + WATCHDOG_TIMEOUT_NS).faults & Fault.RX_REJECTED
+
+
+def test_reset_cause_latches_until_clear_faults() -> None:
+    fw = Firmware()
+    fw.boot(T0, reset_cause=Fault.WATCHDOG_RESET)
+    assert _telemetry(fw, T0).faults & Fault.WATCHDOG_RESET
+    fw.receive(motion(seq=1), T0 + MS)
+    assert _telemetry(fw, T0 + 40 * MS).faults & Fault.WATCHDOG_RESET
+    fw.receive(motion(seq=2, flags=CommandFlags.CLEAR_FAULTS), T0 + 50 * MS)
+    assert not _telemetry(fw, T0 + 80 * MS).faults & Fault.WATCHDOG_RESET
+    fw.boot(T0 + 100 * MS)  # an external reset (port open) reports no cause bit
+    assert not _telemetry(fw, T0 + 100 * MS).faults & RESET_CAUSES
+    with pytest.raises(FirmwareError):
+        fw.boot(T0, reset_cause=Fault.WHEEL_DRIVER)
