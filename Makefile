@@ -49,5 +49,12 @@ fuzz: venv
 soak: venv
 	$(PY) bench/soak.py --duration $(or $(SOAK_S),60)
 
+## The simavr harness that runs the firmware's ELF unmodified (firmware/sim/, docs/firmware.md).
+.PHONY: firmware-sim
+firmware-sim:
+	scripts/install-simavr-deps.sh
+	scripts/install-firmware-deps.sh
+	$(MAKE) -C firmware/sim
+
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
