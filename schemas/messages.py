@@ -13,7 +13,7 @@ the sim, NTP/PTP between the leader PC and the follower on hardware).
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -30,10 +30,33 @@ NonNegInt = Annotated[int, Field(ge=0)]
 StampNs = Annotated[int, Field(ge=0, lt=2**63)]
 
 
-class Message(BaseModel):
-    """Base of every wire model: frozen, strict about unknown fields, finite floats only."""
+# Said in every exported schema, for what JSON Schema cannot express: its "integer" also
+# admits 1.0, but a float cannot carry a nanosecond stamp exactly, so the wire refuses it.
+STRICT_COMMENT = (
+    "Strict wire: values are never coerced. An integer field takes a JSON integer only "
+    "(1.0 and 1e3 are refused); a number field takes a finite JSON number (NaN and Infinity "
+    "are refused); strings, booleans and enum values must be exactly of their type."
+)
 
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+
+class Message(BaseModel):
+    """Base of every wire model: frozen, strict types, no unknown fields, finite floats only.
+
+    ``strict=True`` makes validation what the exported JSON Schema says: no number from a
+    string, no boolean from 0/1 or "true", no integer from 1.0.
+    """
+
+    model_config = ConfigDict(
+        frozen=True,
+        extra="forbid",
+        allow_inf_nan=False,
+        strict=True,
+    )
+
+    @classmethod
+    def model_json_schema(cls, *args: Any, **kwargs: Any) -> dict[str, Any]:
+        """The pydantic schema with :data:`STRICT_COMMENT` at its top (not in each $def)."""
+        return {"$comment": STRICT_COMMENT, **super().model_json_schema(*args, **kwargs)}
 
 
 class Header(Message):

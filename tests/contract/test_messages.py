@@ -23,10 +23,14 @@ HEADER = Header(stamp_ns=1_700_000_000_000_000_000, seq=7, source="test")
 
 
 def _example(model: type[Message]) -> Message:
-    """A minimal valid instance built from the JSON Schema's required fields."""
+    """A minimal valid instance built from the JSON Schema's required fields.
+
+    Validated from JSON, as on the wire: strict Python validation would refuse the list
+    JSON gives for a tuple field.
+    """
     schema = model.model_json_schema()
     defs = schema.get("$defs", {})
-    return model.model_validate(_fill(schema, defs))
+    return model.model_validate_json(json.dumps(_fill(schema, defs)))
 
 
 def _fill(schema: dict, defs: dict):
@@ -66,8 +70,8 @@ def test_round_trip_through_json(model):
 def test_unknown_fields_are_rejected_and_messages_are_frozen(model):
     data = json.loads(_example(model).model_dump_json())
     data["surprise"] = 1
-    with pytest.raises(ValidationError):
-        model.model_validate(data)
+    with pytest.raises(ValidationError, match="surprise"):
+        model.model_validate_json(json.dumps(data))
     msg = _example(model)
     with pytest.raises(ValidationError):
         msg.header = HEADER  # type: ignore[misc]
@@ -96,13 +100,17 @@ def test_range_limits_hold():
         StepLength(header=HEADER, step_length_mm=-1.0, markers_found=2, valid=True)
     with pytest.raises(ValidationError):
         StepLength(header=HEADER, step_length_mm=1.0, markers_found=3, valid=True)
-    with pytest.raises(ValidationError):
-        IntentionEstimate.model_validate(
-            {**json.loads(_example(IntentionEstimate).model_dump_json()), "movement": 1.5}
+    with pytest.raises(ValidationError, match="movement"):
+        IntentionEstimate.model_validate_json(
+            json.dumps(
+                {**json.loads(_example(IntentionEstimate).model_dump_json()), "movement": 1.5}
+            )
         )
-    with pytest.raises(ValidationError):
-        MotionCommand.model_validate(
-            {**json.loads(_example(MotionCommand).model_dump_json()), "left_wheel_mps": 9.0}
+    with pytest.raises(ValidationError, match="left_wheel_mps"):
+        MotionCommand.model_validate_json(
+            json.dumps(
+                {**json.loads(_example(MotionCommand).model_dump_json()), "left_wheel_mps": 9.0}
+            )
         )
 
 
