@@ -90,11 +90,16 @@ services:
     networks: [leader]
 
   # --- sim: simulated devices behind the real interfaces, and the real drivers on them ------
+  # A simulator's device port is its serial line: only its driver may reach it, as only the
+  # gateway is wired to the Mega. So the simulator listens on 127.0.0.1 and the driver joins
+  # its network namespace (network_mode: service:X), reaching the device on loopback and the
+  # router through the simulator's networks; no other container can open the device port
+  # (tests/compose/test_device_isolation.py). A driver cannot have networks of its own then.
   sim_leptrino:
     <<: *lfr-service
     command: ["python", "-m", "services.leader_sensor.sim_device"]
     networks: [leader]
-    environment: {<<: *lfr-env, SIM_LEPTRINO_HOST: 0.0.0.0}
+    environment: {<<: *lfr-env, SIM_LEPTRINO_HOST: 127.0.0.1}
     profiles: [sim]
 
   sim_follower:
@@ -102,14 +107,14 @@ services:
     command: ["python", "-m", "services.sim_follower"]
     networks: [follower]
     # Ground truth at 100 Hz: the compose tests time the wheel stops from it.
-    environment: {<<: *lfr-env, SIM_FOLLOWER_HOST: 0.0.0.0, SIM_FOLLOWER_TRUTH_HZ: "100"}
+    environment: {<<: *lfr-env, SIM_FOLLOWER_HOST: 127.0.0.1, SIM_FOLLOWER_TRUTH_HZ: "100"}
     profiles: [sim]
 
   leader_sensor:
     <<: *lfr-service
     command: ["python", "-m", "services.leader_sensor"]
-    networks: [leader]
-    environment: {<<: *lfr-env, LEADER_SENSOR_PORT: "socket://sim_leptrino:5760"}
+    network_mode: "service:sim_leptrino"
+    environment: {<<: *lfr-env, LEADER_SENSOR_PORT: "socket://127.0.0.1:5760"}
     depends_on: {router: {condition: service_healthy}, sim_leptrino: {condition: service_started}}
     profiles: [sim]
 
@@ -125,8 +130,8 @@ services:
   gateway:
     <<: *lfr-service
     command: ["python", "-m", "services.gateway"]
-    networks: [follower]
-    environment: {<<: *lfr-env, GATEWAY_PORT_URL: "socket://sim_follower:5770"}
+    network_mode: "service:sim_follower"
+    environment: {<<: *lfr-env, GATEWAY_PORT_URL: "socket://127.0.0.1:5770"}
     depends_on: {router: {condition: service_healthy}, sim_follower: {condition: service_started}}
     profiles: [sim]
 
