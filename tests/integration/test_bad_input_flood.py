@@ -1,4 +1,4 @@
-"""Bad-input floods at the live services on loopback zenoh (issue 7, "Bad input").
+"""Bad-input floods at the live services on loopback zenoh.
 
 For every subscribed key of every subscribing service, ``LFR_FLOOD_COUNT`` (default 10,000)
 malformed payloads are put at the running service — broken JSON, wrong types, out-of-range
@@ -126,8 +126,14 @@ def _templates(valid: Message, rng: random.Random) -> list[bytes]:
             out += [_dump(_replace(doc, (field,), math.nan)),
                     _dump(_replace(doc, (field,), math.inf)),
                     _dump(_replace(doc, (field,), -math.inf)),
+                    _dump(_replace(doc, (field,), str(doc[field]))),  # lax would coerce it
                     _dump(_replace(doc, (field,), 1e300)) if isinstance(doc[field], int)
                     else _dump(_replace(doc, (field,), "1.5"))]  # fmt: skip
+            if isinstance(doc[field], int):  # strict: an integer field refuses 1.0
+                out += [_dump(_replace(doc, (field,), float(doc[field])))]
+        if isinstance(doc[field], bool):  # strict: only true/false, not 1 or "true"
+            out += [_dump(_replace(doc, (field,), int(doc[field]))),
+                    _dump(_replace(doc, (field,), json.dumps(doc[field])))]  # fmt: skip
     out += [bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300))) for _ in range(20)]
     return out
 
@@ -162,16 +168,22 @@ def _accepted(topic: Topic[Any], payload: bytes) -> bool:
     return True
 
 
+def _omits_a_default(topic: Topic[Any], doc: dict[str, Any], payload: bytes) -> bool:
+    missing = set(doc) - set(json.loads(payload))
+    return len(missing) == 1 and not topic.model.model_fields[missing.pop()].is_required()
+
+
 def malformed(topic: Topic[Any], valid: Message, count: int) -> list[bytes]:
     """``count`` payloads that each fail validation for ``topic`` (checked here, once each)."""
     rng = random.Random(topic.suffix)
     doc = json.loads(valid.model_dump_json())
     distinct = _templates(valid, rng) + _out_of_range(topic, doc)
     huge = _dump(doc | {"padding": "x" * HUGE_BYTES})
-    # Drop what the contract accepts on purpose: a missing field that has a default, a
-    # number sent as a JSON string (pydantic's lax mode) and a stamp beyond 2**64 (Header
-    # has no upper bound; see docs/reliability.md).
-    distinct = [p for p in distinct if not _accepted(topic, p)]
+    # Drop what the contract accepts on purpose, a missing field that has a default, and
+    # nothing else: the wire is strict, so a number sent as a string is refused too.
+    accepted = [p for p in distinct if _accepted(topic, p)]
+    assert all(_omits_a_default(topic, doc, p) for p in accepted), accepted
+    distinct = [p for p in distinct if p not in accepted]
     assert len(distinct) >= 40 and not _accepted(topic, huge)
     out = [distinct[i % len(distinct)] for i in range(count)]
     for k in range(min(HUGE_PER_KEY, count)):
