@@ -13,7 +13,8 @@ each publisher numbers its messages (header.seq, +1 per message), so the message
 a key are the gaps between the first and last sequence number this subscriber saw.
 At the end it samples RSS again and prints, per service, RSS at start and end and the
 growth, and per key, received and lost. Exit status 1 when a target is missed (RSS growth
-of 5 % or more, any message lost, a child that exited), else 0.
+of 5 % or more, any message lost on a key whose QoS blocks rather than drops, more than
+``--max-drop-share`` lost on a key that may drop (leader/force), a child that exited), else 0.
 
     python bench/soak.py                  # 60 s, the CI figure
     python bench/soak.py --duration 3600  # an hour
@@ -28,7 +29,9 @@ import subprocess
 import sys
 import time
 import uuid
+from contextlib import ExitStack
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from schemas.topics import (
@@ -40,6 +43,7 @@ from schemas.topics import (
     RANGES,
     STEP_LENGTH,
     Topic,
+    topic_by_suffix,
 )
 from services.common.bus import Bus, Inbox
 from services.common.settings import ZenohSettings
@@ -99,14 +103,20 @@ def child_env(endpoint: str, robot_id: str, ports: dict[str, int]) -> dict[str, 
     return env
 
 
-def start(env: dict[str, str], ports: dict[str, int]) -> dict[str, subprocess.Popen[bytes]]:
+def start(env: dict[str, str], ports: dict[str, int], logs: Path | None = None,
+          files: ExitStack | None = None) -> dict[str, subprocess.Popen[bytes]]:  # fmt: skip
+    """Start the pipeline; with ``logs``, each child's stderr goes to ``logs/<name>.log``
+    (``files`` then owns the open log files)."""
     urls = {"LEADER_SENSOR_PORT": f"socket://127.0.0.1:{ports['leptrino']}",
             "GATEWAY_PORT_URL": f"socket://127.0.0.1:{ports['follower']}"}  # fmt: skip
     children = {}
     for proc in available(SIM_PIPELINE):
         extra = {k: urls.get(k, v) for k, v in proc.env}
+        stderr = None
+        if logs is not None and files is not None:
+            stderr = files.enter_context((logs / f"{proc.name}.log").open("wb"))
         children[proc.name] = subprocess.Popen([sys.executable, "-m", proc.module],
-                                               env=env | extra)  # fmt: skip
+                                               env=env | extra, stderr=stderr)  # fmt: skip
         time.sleep(0.3)  # device servers bind before their drivers dial
     return children
 
@@ -127,18 +137,21 @@ def count(inboxes: dict[str, Inbox[Any]], counts: dict[str, KeyCount], seconds: 
 
 
 def report(rss0: dict[str, int], rss1: dict[str, int], counts: dict[str, KeyCount],
-           dropped: int, seconds: float) -> bool:  # fmt: skip
+           dropped: int, seconds: float, max_drop_share: float) -> bool:  # fmt: skip
     ok = True
     print(f"{'service':<14}{'RSS start':>12}{'RSS end':>12}{'growth':>9}")
     for name in rss0:
         growth = (rss1[name] - rss0[name]) / rss0[name]
         ok &= growth < RSS_GROWTH_LIMIT
         print(f"{name:<14}{rss0[name]:>9} KiB{rss1[name]:>9} KiB{growth:>8.2%}")
-    print(f"\n{'key':<22}{'received':>10}{'rate Hz':>9}{'lost':>7}{'reordered':>11}")
+    print(f"\n{'key':<22}{'QoS':>6}{'received':>10}{'rate Hz':>9}{'lost':>7}{'reordered':>11}")
     for key, c in counts.items():
-        ok &= c.lost == 0 and c.out_of_order == 0 and c.received > 0
-        print(f"{key:<22}{c.received:>10}{c.received / seconds:>9.1f}{c.lost:>7}"
-              f"{c.out_of_order:>11}")  # fmt: skip
+        # A key that may drop (its QoS says DROP) may lose a small share; the others nothing.
+        block = topic_by_suffix(key).qos.block
+        allowed = 0 if block else max_drop_share * (c.received + c.lost)
+        ok &= c.lost <= allowed and c.out_of_order == 0 and c.received > 0
+        print(f"{key:<22}{'BLOCK' if block else 'DROP':>6}{c.received:>10}"
+              f"{c.received / seconds:>9.1f}{c.lost:>7}{c.out_of_order:>11}")  # fmt: skip
     print(f"\nsubscriber inbox overflows: {dropped}")
     return ok and dropped == 0
 
@@ -147,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=60.0, help="counted time [s]")
     parser.add_argument("--warmup", type=float, default=10.0, help="before counting [s]")
+    parser.add_argument("--max-drop-share", type=float, default=0.001,
+                        help="loss allowed on keys whose QoS drops [fraction]")  # fmt: skip
     args = parser.parse_args(argv)
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     robot_id = "soak" + uuid.uuid4().hex[:6]
@@ -168,11 +183,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"soak: {dead} exited", file=sys.stderr)
             return 1
         dropped = sum(i.dropped for i in inboxes.values())
-        ok = report(rss0, rss1, counts, dropped, time.monotonic() - start_s)
+        ok = report(rss0, rss1, counts, dropped, time.monotonic() - start_s, args.max_drop_share)
     finally:
         stop_all(list(children.values()))
         hub.close()
-    print("soak: PASS" if ok else "soak: FAIL (targets: RSS growth < 5 %, nothing lost)")
+    print("soak: PASS" if ok else "soak: FAIL (targets: RSS growth < 5 %, nothing lost on BLOCK "
+          f"keys, at most {args.max_drop_share:.2%} on DROP keys)")  # fmt: skip
     return 0 if ok else 1
 
 

@@ -44,7 +44,7 @@ log = logging.getLogger(__name__)
 # meanwhile (the gateway's 100 ms stream watchdog, the firmware's 250 ms one). Long enough that
 # a starved but live host never trips it: the longest put measured with the CPUs oversubscribed
 # is in docs/reliability.md, "QoS per key".
-BLOCK_WAIT_BEFORE_CLOSE_US = 500_000
+BLOCK_WAIT_BEFORE_CLOSE_US = 1_000_000
 
 
 class BusError(Exception):
