@@ -24,3 +24,12 @@ sim:
     range_m: 2.0
     rays_per_cone: 5
     noise_fraction: 0.05               # datasheet Table 12: 4 % (white) to 7 % (grey)
+# model: the Python firmware model (services/sim_follower/firmware.py); simavr: the real
+# firmware's ELF on the simavr harness (make firmware firmware-sim; docs/firmware.md).
+firmware: model                        # SIM_FOLLOWER_FIRMWARE
+simavr:
+  harness: null                        # null: firmware/sim/build/lfr-simavr, /usr/local/bin
+  elf: null                            # null: firmware/build/lfr-follower.elf, /usr/local/share/lfr
+  report_us: 2000                      # driver report period [simulated us]
+  speed: 1.0                           # simulated s per wall s (0: unpaced)
+  boot_hold_ms: 200                    # MCU in reset after a connection (the bootloader)

@@ -58,7 +58,7 @@ enum {
     IN_UART = 'U',    /* bytes for the MCU's RX */
     IN_RANGES = 'R',  /* 4 x (u16 range mm, u8 device range status) */
     IN_SWITCH = 'K',  /* u8: bit0 retracted switch closed, bit1 deployed switch closed */
-    IN_RESET = 'X',   /* reset the MCU (a port open pulses DTR) */
+    IN_RESET = 'X',   /* reset the MCU (a port open pulses DTR); optional u32: held for us */
     IN_PACE = 'P',    /* f32 speed factor (0: unpaced) */
     IN_FAULT = 'F',   /* u8 driver, u16 STATUS fault bits held active (0: none) */
     IN_QUIT = 'Q',
@@ -649,8 +649,12 @@ static void switches_apply(void)
 {
     for (int i = 0; i < 2; i++) {
         int level = !(switches_closed & (1 << i)); /* closed pulls the pin low */
-        if (((avr->data[REG_PINK] >> i) & 1) != level)
+        if (((avr->data[REG_PINK] >> i) & 1) != level) {
+            /* simavr filters an IRQ raised with its previous value, and a reset clears PINK
+             * under it: set the bit, then raise the pin for a pin-change interrupt. */
+            avr->data[REG_PINK] = (uint8_t)((avr->data[REG_PINK] & ~(1 << i)) | (level << i));
             avr_raise_irq(pink[i], (uint32_t)level);
+        }
     }
 }
 
@@ -660,6 +664,7 @@ static size_t in_len;
 static double speed_factor = 1.0;
 static uint16_t boots;
 static int in_eof;
+static avr_cycle_count_t hold_until; /* MCU held in reset (the bootloader's time) until then */
 
 static uint16_t get_u16(const uint8_t *p) { return (uint16_t)(p[0] | (p[1] << 8)); }
 
@@ -699,6 +704,10 @@ static void handle_record(uint8_t type, const uint8_t *p, size_t n)
         break;
     case IN_RESET:
         do_reset();
+        if (n >= 4)
+            hold_until = avr->cycle + avr_usec_to_cycles(avr, (uint32_t)p[0] | (uint32_t)p[1] << 8 |
+                                                                  (uint32_t)p[2] << 16 |
+                                                                  (uint32_t)p[3] << 24);
         event("reset");
         break;
     case IN_PACE:
@@ -922,6 +931,12 @@ int main(int argc, char **argv)
     switches_apply();
     while (!quitting) {
         avr_cycle_count_t end = avr->cycle + chunk;
+        if (hold_until > avr->cycle) {
+            /* In reset: the core does not run, the board around it does. */
+            avr->cycle = end;
+            last_pc = 1; /* the first instruction after the hold counts as a boot */
+            host_len = 0;
+        }
         while (avr->cycle < end) {
             uint32_t pc = avr->pc;
             if (pc == 0 && last_pc != 0)

@@ -13,7 +13,10 @@ Publishes:  sim/truth (SimTruth) at ``truth_hz``: pose, wheel speeds, lift/arm, 
 Config:     config/sim_follower.yaml (``scenario`` relative to the config dir: its ``world``
             and ``loop``; ``host``, ``port``, ``step_hz``, ``truth_hz``, ``seed``, ``sim``;
             ``scenario_start_ns``: Unix time [ns] of world time 0, shared with the simulated
-            leader devices, default the loop phase on the wall clock).
+            leader devices, default the loop phase on the wall clock; ``firmware``: ``model``,
+            the Python model of services/sim_follower/firmware.py, or ``simavr``, the real
+            firmware's ELF on the simavr harness (services/sim_follower/simavr_service.py),
+            env SIM_FOLLOWER_FIRMWARE; ``simavr``: the harness's paths and rates).
 """
 
 from __future__ import annotations
@@ -22,9 +25,10 @@ import logging
 import socket
 import threading
 import time
+from typing import Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from schemas.messages import ObstaclePose, SimTruth
 from schemas.topics import SIM_TRUTH
@@ -46,6 +50,33 @@ MAX_OBSTACLES = 64  # SimTruth.obstacles bound
 log = logging.getLogger("lfr.sim_follower")
 
 
+class SimavrSettings(BaseModel):
+    """Where the simavr harness and the firmware ELF are, and how the harness reports."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    harness: str | None = Field(
+        default=None,
+        description="lfr-simavr binary; None: firmware/sim/build/, then /usr/local/bin",
+    )
+    elf: str | None = Field(
+        default=None,
+        description="Firmware ELF; None: firmware/build/lfr-follower.elf, /usr/local/share/lfr",
+    )
+    report_us: int = Field(
+        default=2000, ge=100, le=100_000, description="Driver report period [simulated us]"
+    )
+    speed: float = Field(
+        default=1.0, ge=0, description="Simulated seconds per wall second (0: unpaced)"
+    )
+    boot_hold_ms: int = Field(
+        default=200,
+        ge=0,
+        le=5000,
+        description="MCU held in reset after a connection (the bootloader's time) [ms]",
+    )
+
+
 class SimFollowerSettings(ServiceSettings):
     scenario: str = Field(
         default="scenarios/sim_default.yaml",
@@ -62,6 +93,13 @@ class SimFollowerSettings(ServiceSettings):
         description="Unix time [ns] of world time 0, shared by the simulators; None: loop phase",
     )
     sim: SimParams = Field(default_factory=SimParams, description="Robot and sensor models")
+    firmware: Literal["model", "simavr"] = Field(
+        default="model",
+        description="model: the Python firmware model; simavr: the real ELF on simavr",
+    )
+    simavr: SimavrSettings = Field(
+        default_factory=SimavrSettings, description="The simavr harness (firmware: simavr)"
+    )
 
 
 class Link:
@@ -211,6 +249,11 @@ def _since_start_ns(scenario: Scenario, start_ns: int | None, wall_ns: int) -> i
 
 
 def serve(settings: SimFollowerSettings, bus: Bus, stop: threading.Event) -> None:
+    if settings.firmware == "simavr":
+        from services.sim_follower.simavr_service import serve_simavr
+
+        serve_simavr(settings, bus, stop)
+        return
     scenario = load_world(settings)
     mono_ns = time.monotonic_ns()
     sim = make_simulator(settings, scenario, mono_ns)

@@ -132,8 +132,9 @@ def switches(retracted_closed: bool, deployed_closed: bool) -> bytes:
     return _record(b"K", bytes([int(retracted_closed) | int(deployed_closed) << 1]))
 
 
-def reset() -> bytes:
-    return _record(b"X")
+def reset(hold_us: int = 0) -> bytes:
+    """Reset the MCU and hold it in reset for ``hold_us`` of simulated time (a bootloader)."""
+    return _record(b"X", struct.pack("<I", hold_us) if hold_us else b"")
 
 
 def pace(factor: float) -> bytes:

@@ -1,0 +1,190 @@
+"""sim_follower with ``firmware: simavr``: the real firmware's ELF behind the same TCP port.
+
+The shell around :class:`~services.sim_follower.simavr_process.Harness` (the simulated MCU
+and its board) and :class:`~services.sim_follower.simavr_body.SimavrBody` (robot and world):
+every step it moves the host's bytes into the MCU's UART and the MCU's bytes back to the
+host, steps the body on the drivers' reported step rates, sends the ToF ranges and end
+switches back, and publishes sim/truth. A new TCP connection resets the MCU, as a port open
+resets a Mega (DTR), and holds it in reset for the bootloader's time.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+from schemas.messages import SimTruth
+from schemas.topics import SIM_TRUTH
+from services.common.bus import Bus, Publisher
+from services.common.runner import DeviceUnavailable
+from services.sim_follower import simavr_link as link
+from services.sim_follower.simavr_body import LinkMonitor, SimavrBody
+from services.sim_follower.simavr_process import (
+    ELF_CANDIDATES,
+    HARNESS_CANDIDATES,
+    Harness,
+    HarnessError,
+    find,
+)
+from services.sim_follower.world import clearance, discs_at
+
+log = logging.getLogger("lfr.sim_follower.simavr")
+
+
+def truth_message(
+    body: SimavrBody, monitor: LinkMonitor, pub: Publisher[SimTruth], mono_ns: int
+) -> SimTruth:
+    from services.sim_follower.service import _obstacles  # the model path's helper
+
+    truth = body.truth(mono_ns, monitor)
+    r = truth.robot
+    last = monitor.last_command_ns
+    gap = clearance(
+        r.pose, body.params.robot.footprint, body.segments, discs_at(body.world, truth.world_t_s)
+    )
+    return SimTruth(
+        header=pub.header(),
+        x_m=r.pose.x_m, y_m=r.pose.y_m, heading_rad=r.pose.heading_rad,
+        left_wheel_mps=r.left_mps, right_wheel_mps=r.right_mps,
+        lift_position_m=r.lift_m, arm_position_m=r.arm_m,
+        outriggers_deployed=r.outrigger == "deployed",
+        watchdog_tripped=truth.watchdog_tripped,
+        collisions=truth.collision_count,
+        in_collision=bool(truth.contacts),
+        nearest_obstacle_m=gap,
+        last_command_age_s=None if last is None else max(0, mono_ns - last) / 1e9,
+        commands_received=monitor.commands_received,
+        obstacles=_obstacles(body.world, truth.world_t_s),
+    )  # fmt: skip
+
+
+def start_harness(harness: str | None, elf: str | None, report_us: int, speed: float) -> Harness:
+    try:
+        h = Harness(
+            find(elf, ELF_CANDIDATES, "firmware ELF"),
+            find(harness, HARNESS_CANDIDATES, "simavr harness"),
+            speed=speed,
+            report_us=report_us,
+        )
+        for rec in h.poll(5.0):
+            if isinstance(rec, link.Hello):
+                log.info(
+                    "simavr harness up: %d Hz, report every %d us", rec.frequency_hz, rec.report_us
+                )
+        return h
+    except HarnessError as exc:
+        raise DeviceUnavailable(str(exc)) from exc
+
+
+class Bridge:
+    """One step of the TCP <-> MCU bridge; the I/O objects are passed in."""
+
+    def __init__(self, body: SimavrBody, harness: Harness, boot_hold_us: int) -> None:
+        self.body = body
+        self.harness = harness
+        self.monitor = LinkMonitor()
+        self.boot_hold_us = boot_hold_us
+        self.switches: tuple[bool, bool] | None = None
+        self.events = 0
+
+    def connected(self) -> None:
+        """A port open: the MCU resets and sits in its bootloader for a while."""
+        self.monitor.reset()
+        self.harness.send(link.reset(self.boot_hold_us))
+
+    def step(self, rx: bytes, mono_ns: int) -> bytes:
+        """Host bytes in; MCU bytes out. Raises HarnessError if the harness died."""
+        if rx:
+            self.monitor.from_host(rx, mono_ns)
+            self.harness.send(link.uart(rx))
+        out = bytearray()
+        for rec in self.harness.poll():
+            if isinstance(rec, link.UartOut):
+                out += rec.data
+            elif isinstance(rec, link.Status):
+                self.body.on_status(rec, mono_ns)
+            elif isinstance(rec, link.Event):
+                self.events += 1
+                log.info("simavr: %s (cycle %d)", rec.text, rec.cycle)
+        self.monitor.from_mcu(bytes(out))
+        sw = self.body.switches()
+        cmds = self.body.sense(mono_ns)
+        if sw != self.switches:
+            self.switches = sw
+            cmds += link.switches(*sw)
+        self.harness.send(cmds)
+        return bytes(out)
+
+
+def run(
+    body: SimavrBody,
+    harness: Harness,
+    tcp: object,
+    pub: Publisher[SimTruth],
+    stop: threading.Event,
+    step_ns: int,
+    truth_every: int,
+    boot_hold_us: int,
+) -> None:
+    """The loop: fixed rate on the monotonic clock, as the model path's."""
+    from services.sim_follower.service import Link
+
+    assert isinstance(tcp, Link)
+    bridge = Bridge(body, harness, boot_hold_us)
+    next_ns = time.monotonic_ns()
+    ticks = 0
+    while not stop.is_set():
+        mono = time.monotonic_ns()
+        if tcp.accept():
+            bridge.connected()
+        try:
+            tcp.write(bridge.step(tcp.read(), mono))
+        except HarnessError as exc:
+            raise DeviceUnavailable(f"simavr harness died: {exc}") from exc
+        if ticks % truth_every == 0:
+            pub.put(truth_message(body, bridge.monitor, pub, mono))
+        ticks += 1
+        next_ns = max(next_ns + step_ns, time.monotonic_ns())
+        stop.wait(max(0, next_ns - time.monotonic_ns()) / 1e9)
+
+
+def serve_simavr(settings: object, bus: Bus, stop: threading.Event) -> None:
+    """serve() for ``firmware: simavr`` (settings: SimFollowerSettings)."""
+    import numpy as np
+
+    from services.scenario import World
+    from services.sim_follower import service as svc
+
+    assert isinstance(settings, svc.SimFollowerSettings)
+    scenario = svc.load_world(settings)
+    world = scenario.world if scenario.world is not None else World()
+    mono_ns = time.monotonic_ns()
+    body = SimavrBody(
+        world,
+        settings.sim,
+        np.random.default_rng(settings.seed),
+        start_ns=mono_ns,
+        period_s=scenario.duration_s if scenario.loop else None,
+    )
+    body.start_ns = mono_ns - svc._since_start_ns(
+        scenario, settings.scenario_start_ns, time.time_ns()
+    )
+    s = settings.simavr
+    harness = start_harness(s.harness, s.elf, s.report_us, s.speed)
+    try:
+        tcp = svc.Link(settings.host, settings.port)
+    except BaseException:
+        harness.close()
+        raise
+    log.info(
+        "follower on simavr (tcp://%s:%d), scenario %s", settings.host, tcp.port, scenario.name
+    )
+    pub = bus.publisher(SIM_TRUTH)
+    step_ns = round(1e9 / settings.step_hz)
+    truth_every = max(1, round(settings.step_hz / settings.truth_hz))
+    try:
+        run(body, harness, tcp, pub, stop, step_ns, truth_every, s.boot_hold_ms * 1000)
+    finally:
+        tcp.close()
+        harness.close()
