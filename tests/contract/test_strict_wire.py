@@ -19,8 +19,8 @@ what a model writes validates against its schema.
 JSON Schema's "integer" also admits 1.0; the wire does not (a float cannot carry a nanosecond
 stamp exactly), and the schemas say so in their top-level ``$comment``. The validator used
 here follows that comment: an integer is a JSON number without fraction or exponent, and a
-number is a finite IEEE-754 double. ``test_a_stock_validator_differs_only_where_the_comment_
-says`` pins that those are the only payloads a stock 2020-12 validator would let through.
+number is a finite IEEE-754 double. A test pins that integral floats and numbers beyond a
+double are the only generated payloads a stock 2020-12 validator would let through.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from services.common.settings import ZenohSettings
 from tests.helpers import free_tcp_port, peer_settings, wait_for
 
 Json = Any
-Path = tuple[str | int, ...]
+Where = tuple[str | int, ...]
 
 # --------------------------------------------------------------------------- the validator
 
@@ -232,7 +232,7 @@ def encode(doc: Json) -> bytes:
     return text.encode()
 
 
-def replaced(doc: Json, path: Path, value: Any) -> Json:
+def replaced(doc: Json, path: Where, value: Any) -> Json:
     if not path:
         return value
     out = copy.deepcopy(doc)
@@ -258,7 +258,8 @@ def _kind(value: Any) -> str:
         return "integral float"
     if isinstance(value, float):
         return "integral float" if value.is_integer() else "number"
-    return {str: "string", list: "array", dict: "object"}[type(value)]
+    names: dict[type, str] = {str: "string", list: "array", dict: "object"}
+    return names[type(value)]
 
 
 def _allowed_kinds(options: list[dict[str, Any]]) -> set[str]:
@@ -323,8 +324,8 @@ def bad_enum(value: Json, options: list[dict[str, Any]]) -> Iterator[tuple[str, 
 
 
 def mutations(
-    doc: Json, schema: dict[str, Any], root: dict[str, Any], path: Path = ()
-) -> Iterator[tuple[Path, str, Any]]:
+    doc: Json, schema: dict[str, Any], root: dict[str, Any], path: Where = ()
+) -> Iterator[tuple[Where, str, Any]]:
     """Every (location, what, replacement) the schema forbids, walking ``doc`` with it."""
     options = branches(schema, root)
     for what, value in [*wrong_types(doc, options), *bad_enum(doc, options)]:
@@ -340,8 +341,8 @@ def mutations(
 
 
 def _object_mutations(
-    doc: dict[str, Any], s: dict[str, Any], root: dict[str, Any], path: Path
-) -> Iterator[tuple[Path, str, Any]]:
+    doc: dict[str, Any], s: dict[str, Any], root: dict[str, Any], path: Where
+) -> Iterator[tuple[Where, str, Any]]:
     for name in s.get("required", []):
         yield (*path, name), "missing required", REMOVE
     extra = s.get("additionalProperties", True)
@@ -355,8 +356,8 @@ def _object_mutations(
 
 
 def _array_mutations(
-    doc: list[Any], s: dict[str, Any], root: dict[str, Any], path: Path
-) -> Iterator[tuple[Path, str, Any]]:
+    doc: list[Any], s: dict[str, Any], root: dict[str, Any], path: Where
+) -> Iterator[tuple[Where, str, Any]]:
     item = doc[0] if doc else example(s["items"], root, rich=True)
     if "maxItems" in s:
         yield path, "more than maxItems", [item] * (s["maxItems"] + 1)
@@ -516,7 +517,11 @@ def test_an_inbox_drops_each_one_and_the_next_valid_message_arrives(
     try:
         # Discovery takes a moment: send valid probes until one is heard, then let any
         # probe still in flight land before taking the baseline.
-        wait_for(lambda: sender.put_raw(key, _valid_payload(topic, 0), encoding) or inbox.poll())
+        def heard() -> bool:
+            sender.put_raw(key, _valid_payload(topic, 0), encoding)
+            return bool(inbox.poll())
+
+        wait_for(heard)
         time.sleep(0.2)
         inbox.poll()
         for name, doc in valid_documents(topic).items():
