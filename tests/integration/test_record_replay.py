@@ -64,8 +64,11 @@ def _message(topic: Topic[Any], header: Header) -> Message:
 
 
 def _publish_at_sim_rates(bus: Bus, duration_s: float, stop: threading.Event | None = None):
-    """Publish every topic at its rate for ``duration_s``; returns {key: messages sent}."""
-    publishers = {topic: bus.publisher(topic) for topic in RATES_HZ}
+    """Publish every topic at its rate for ``duration_s``; returns {key: messages sent}.
+
+    With BLOCK on every key, forces included (live they may drop): the zero-loss assertions
+    below are about the recorder, not about the bus under a loaded host."""
+    publishers = {topic: bus.publisher(topic, qos=topic.qos.blocking()) for topic in RATES_HZ}
     sent = dict.fromkeys(RATES_HZ, 0)
     start_s = time.monotonic()
     while (elapsed_s := time.monotonic() - start_s) < duration_s:
