@@ -3,8 +3,28 @@
 # BASE_IMAGE defaults to the public Python image. Machines without a registry build an
 # equivalent local base first (scripts/build-base-image.sh -> lfr-base:bookworm) and pass
 # --build-arg BASE_IMAGE=lfr-base:bookworm; scripts/build-image.sh does both.
-# The base only has to provide python3 (3.11, with venv/ensurepip) and a shell.
+# The base only has to provide python3 (3.11, with venv/ensurepip) and a shell, and apt
+# reaching Debian's archive (the firmware stage installs its toolchain with it).
 ARG BASE_IMAGE=python:3.11-slim-bookworm
+
+# --- firmware: the follower's ELF and the simavr harness that runs it (sim_follower with
+# SIM_FOLLOWER_FIRMWARE=simavr). Built here so the image needs only libsimavr at run time.
+FROM ${BASE_IMAGE} AS firmware
+RUN apt-get update -q \
+    && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends \
+       gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev pkg-config gcc libc6-dev make \
+    && rm -rf /var/lib/apt/lists/*
+COPY firmware /src/firmware
+# The harness must build. The firmware is another team's work in progress: without its
+# Makefile (or if it does not compile) the image still builds, and sim_follower with
+# firmware: simavr then refuses to start with a clear message (no ELF).
+RUN set -eu; mkdir -p /out/bin /out/share/lfr; \
+    make -C /src/firmware/sim BUILD=/tmp/sim /tmp/sim/lfr-simavr; \
+    cp /tmp/sim/lfr-simavr /out/bin/; \
+    if [ -f /src/firmware/Makefile ] && make -C /src/firmware; then \
+      cp /src/firmware/build/lfr-follower.elf /out/share/lfr/; \
+    else echo "firmware stage: NO FIRMWARE ELF in this image" >&2; fi
+
 FROM ${BASE_IMAGE}
 
 # Build-time only: setuptools to build our own package (pyproject requires >=68; the
@@ -31,6 +51,13 @@ RUN set -eu; \
     pip install --no-deps -r /tmp/lfr-build/runtime.lock "setuptools==${SETUPTOOLS_VERSION}"; \
     pip check; \
     rm -rf /tmp/lfr-build
+
+# The simavr runtime library for the harness (and libelf, its dependency); nothing else of
+# the toolchain. Its own layer before the sources, so code changes reuse it.
+RUN apt-get update -q \
+    && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends libsimavr2 \
+    && rm -rf /var/lib/apt/lists/*
+COPY --from=firmware /out/ /usr/local/
 
 RUN groupadd --system --gid 10001 lfr \
     && useradd --system --uid 10001 --gid lfr --home-dir /app --shell /usr/sbin/nologin lfr \

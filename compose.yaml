@@ -107,7 +107,8 @@ services:
     command: ["python", "-m", "services.sim_follower"]
     networks: [follower]
     # Ground truth at 100 Hz: the compose tests time the wheel stops from it.
-    environment: {<<: *lfr-env, SIM_FOLLOWER_HOST: 127.0.0.1, SIM_FOLLOWER_TRUTH_HZ: "100"}
+    environment: {<<: *lfr-env, SIM_FOLLOWER_HOST: 127.0.0.1, SIM_FOLLOWER_TRUTH_HZ: "100",
+                  SIM_FOLLOWER_FIRMWARE: "${LFR_SIM_FIRMWARE:-model}"}
     profiles: [sim]
 
   leader_sensor:

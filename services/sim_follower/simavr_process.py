@@ -98,7 +98,9 @@ class Harness:
         """Every record reported so far (waiting up to ``timeout_s`` for the first)."""
         out: list[link.Record] = []
         try:
-            rec = self.records.get(timeout=timeout_s) if timeout_s > 0 else self.records.get_nowait()
+            rec = (
+                self.records.get(timeout=timeout_s) if timeout_s > 0 else self.records.get_nowait()
+            )
             while True:
                 if rec is None:
                     self.records.put(None)  # stay at end of stream for the next caller
