@@ -49,6 +49,16 @@ fuzz: venv
 soak: venv
 	$(PY) bench/soak.py --duration $(or $(SOAK_S),60)
 
+## The follower firmware for the Arduino Mega 2560 (installs avr-gcc if missing; docs/firmware.md).
+.PHONY: firmware firmware-test
+firmware:
+	scripts/install-firmware-deps.sh
+	$(MAKE) -C firmware
+
+## The firmware's portable core built with the host gcc and run against firmware/vectors.json.
+firmware-test:
+	$(MAKE) -C firmware host-test
+
 ## The simavr harness that runs the firmware's ELF unmodified (firmware/sim/, docs/firmware.md).
 .PHONY: firmware-sim
 firmware-sim:
