@@ -3,18 +3,23 @@
 # Meant for the hardware profile (leader PC and follower robot on a real network); it applies
 # to the sim services too, which is how tests/compose/test_security.py exercises it.
 #
-#   scripts/make-certs.sh --for-containers --router-san DNS:robot.local   # once; see docs/security.md
-#   COMPOSE_FILE=compose.yaml:compose.secure.yaml scripts/compose.sh --profile hardware up -d
+#   sudo scripts/make-certs.sh --for-containers --router-san DNS:robot.local  # once; docs/security.md
+#   COMPOSE_FILE=compose.yaml:compose.secure.yaml LFR_ROUTER_LAN_BIND=<robot's lab address> \
+#     scripts/compose.sh --profile hardware up -d
 #
 # Env: LFR_CERTS_DIR        where make-certs.sh wrote (default ./certs); each service mounts
 #                           only $LFR_CERTS_DIR/<its identity> at /run/lfr/tls.
 #      LFR_ROUTER_ENDPOINT  what the clients dial (default tls/router:7447, the router container;
 #                           on the leader PC: tls/<robot address>:<LFR_ROUTER_LAN_PORT>).
 #      LFR_ROUTER_LAN_BIND, LFR_ROUTER_LAN_PORT  where the robot publishes the TLS port for the
-#                           other host (default 0.0.0.0:7448). compose.yaml keeps its own
-#                           127.0.0.1 binding, so the LAN port needs a host port of its own.
+#                           other host (default 127.0.0.1:7448: this host only, until the
+#                           operator names the address of the interface facing the leader PC).
+#                           compose.yaml keeps its own 127.0.0.1 binding, so the LAN port needs
+#                           a host port of its own.
 # Keys and why: config/zenoh/secure/router.json5 and client.json5. replay has no identity: it
 # would publish follower/** as well as the gateway, so it stays off the secure bus.
+# The sim rehearsal keeps compose.yaml's device isolation: each simulator listens on 127.0.0.1
+# and its driver shares its network namespace, so the serial line is not on the network.
 
 x-secure-env: &secure-env
   LFR_ZENOH__CONNECT: '["${LFR_ROUTER_ENDPOINT:-tls/router:7447}"]'
@@ -27,10 +32,11 @@ services:
     volumes:
       - ${LFR_CERTS_DIR:-./certs}/router:/run/lfr/tls:ro
     ports:
-      - "${LFR_ROUTER_LAN_BIND:-0.0.0.0}:${LFR_ROUTER_LAN_PORT:-7448}:7447"
+      - "${LFR_ROUTER_LAN_BIND:-127.0.0.1}:${LFR_ROUTER_LAN_PORT:-7448}:7447"
     healthcheck:
-      # A full TLS handshake with the router's own certificate (it carries clientAuth too):
-      # healthy means the listener serves our chain, not just that the port accepts TCP.
+      # A full TLS handshake with the router's own certificate (make-certs.sh gives it
+      # clientAuth for this check only): healthy means the listener serves our chain and
+      # accepts our client certificates, not just that the port accepts TCP.
       test:
         - CMD
         - python

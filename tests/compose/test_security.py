@@ -32,6 +32,7 @@ addresses.
 from __future__ import annotations
 
 import json
+import os
 import queue
 import socket
 import subprocess
@@ -49,6 +50,7 @@ from schemas.messages import MotionCommand, SimTruth
 from schemas.topics import MOTION_COMMAND, SIM_TRUTH, alive_key
 from services.common.bus import Bus, Inbox, Publisher
 from tests.compose.conftest import COMPOSE_FILE, REPO_ROOT, Compose, free_tcp_port
+from tests.compose.test_device_isolation import assert_devices_unreachable
 
 SECURE_FILE = REPO_ROOT / "compose.secure.yaml"
 CLIENT_FILE = REPO_ROOT / "config" / "zenoh" / "secure" / "client.json5"
@@ -82,13 +84,27 @@ class Stack:
     pki: Pki
 
 
+# The identities this test holds on the host, as the other host would: owned by the test's
+# user. The containers' identities are made --for-containers (owned by uid 10001, still 0600).
+HOST_IDENTITIES = ("motion", "vision", "monitor")
+CONTAINER_IDENTITIES = ("router", "gateway", "sim_follower")
+CONTAINER_UID = 10001  # the Dockerfile's user lfr
+
+
 @pytest.fixture(scope="module")
 def pki(tmp_path_factory: pytest.TempPathFactory) -> Pki:
+    if os.geteuid() != 0:
+        pytest.skip("make-certs.sh --for-containers gives keys to uid 10001 (chown): needs root")
     base = tmp_path_factory.mktemp("pki")
     good, rogue = base / "certs", base / "rogue"
-    for out, ids in ((good, ()), (rogue, ("motion", "vision"))):
+    runs = [
+        (good, ("--for-containers", *CONTAINER_IDENTITIES)),
+        (good, HOST_IDENTITIES),  # the same CA: make-certs.sh reuses DIR/ca
+        (rogue, ("motion", "vision")),
+    ]
+    for out, args in runs:
         subprocess.run(
-            [str(MAKE_CERTS), "--out", str(out), "--for-containers", *ids],
+            [str(MAKE_CERTS), "--out", str(out), *args],
             check=True,
             capture_output=True,
             timeout=60,
@@ -104,7 +120,8 @@ def stack(lfr_image: str, pki: Pki) -> Iterator[Stack]:
         env={
             "LFR_IMAGE": lfr_image,
             "LFR_ROUTER_PORT": str(free_tcp_port()),
-            "LFR_ROUTER_LAN_BIND": "127.0.0.1",
+            # Empty is unset for compose: the file's default binding is what is tested.
+            "LFR_ROUTER_LAN_BIND": "",
             "LFR_ROUTER_LAN_PORT": str(lan_port),
             "LFR_CERTS_DIR": str(pki.good),
         },
@@ -447,6 +464,38 @@ def test_router_accepts_legitimate_clients_after_the_rogues(stack: Stack) -> Non
         bus.close()
 
 
+def test_lan_port_is_published_on_loopback_unless_an_address_is_named(stack: Stack) -> None:
+    """Started without LFR_ROUTER_LAN_BIND: both of the router's ports bind 127.0.0.1 only."""
+    published = _published(stack.compose, "router")[f"{ROUTER_PORT}/tcp"]
+    assert {b["HostIp"] for b in published} == {"127.0.0.1"}, published
+    lan_port = int(stack.endpoint.rsplit(":", 1)[1])
+    assert lan_port in {int(b["HostPort"]) for b in published}, published
+    address = _non_loopback_address()
+    if address is None:
+        pytest.skip("this host has no non-loopback IPv4 address to try")
+    with pytest.raises(OSError):
+        socket.create_connection((address, lan_port), timeout=2).close()
+
+
+def test_containers_read_their_own_0600_key(stack: Stack) -> None:
+    """The key in each container: mode 0600, owned by the container user, who can read it."""
+    show = (
+        "import os; s = os.stat('/run/lfr/tls/key.pem');"
+        " print(oct(s.st_mode & 0o777), s.st_uid, os.getuid(),"
+        " b'PRIVATE KEY' in open('/run/lfr/tls/key.pem', 'rb').read())"
+    )
+    for service in CONTAINER_IDENTITIES:
+        shown = stack.compose.exec(service, "python", "-c", show).stdout.split()
+        assert shown == ["0o600", str(CONTAINER_UID), str(CONTAINER_UID), "True"], (service, shown)
+        # And in use: the router's check handshakes with it, the others' with the router.
+        assert stack.compose.state(service)["Health"]["Status"] == "healthy"  # type: ignore[index]
+
+
+def test_sim_rehearsal_keeps_the_follower_device_off_the_network(stack: Stack) -> None:
+    """Around TLS and the ACL: no container on the follower network opens the firmware port."""
+    assert_devices_unreachable(stack.compose, "follower")
+
+
 # --- the sim profile without the secure file ------------------------------------------------
 
 
@@ -461,16 +510,21 @@ def _non_loopback_address() -> str | None:
     return None if address.startswith("127.") else address
 
 
-def test_plain_router_listens_on_loopback_only(compose: Compose) -> None:
-    compose.up("router")
-    bindings = json.loads(
+def _published(compose: Compose, service: str) -> dict[str, list[dict[str, str]]]:
+    """The container's port bindings as Docker applied them."""
+    bindings: dict[str, list[dict[str, str]]] = json.loads(
         subprocess.run(
             ["docker", "inspect", "-f", "{{json .NetworkSettings.Ports}}",
-             compose.container_id("router")],
+             compose.container_id(service)],
             capture_output=True, text=True, check=True, timeout=30,
         ).stdout
     )  # fmt: skip
-    published = bindings[f"{ROUTER_PORT}/tcp"]
+    return bindings
+
+
+def test_plain_router_listens_on_loopback_only(compose: Compose) -> None:
+    compose.up("router")
+    published = _published(compose, "router")[f"{ROUTER_PORT}/tcp"]
     assert [b["HostIp"] for b in published] == ["127.0.0.1"], published
     port = int(published[0]["HostPort"])
     socket.create_connection(("127.0.0.1", port), timeout=2).close()
