@@ -221,6 +221,7 @@ typedef struct {
 static l6470_t drv[N_DRIVERS];
 static uint8_t cs_prev = 0xFF;
 static avr_irq_t *spi_in;
+static int trace_spi; /* LFR_SIMAVR_TRACE_SPI=1: every SPI byte on stderr */
 
 static void l6470_power_on(l6470_t *d)
 {
@@ -424,7 +425,38 @@ static void spi_out_hook(avr_irq_t *irq, uint32_t value, void *param)
         out = first ? o : (out & o); /* two chips selected at once: wired-AND garbage */
         first = 0;
     }
+    if (trace_spi)
+        fprintf(stderr, "spi %10llu cs=%02x in=%02x out=%02x\n", (unsigned long long)avr->cycle,
+                (unsigned)((port | ~ddr) & 0x1F), (unsigned)value, out);
     avr_raise_irq(spi_in, out);
+}
+
+/* simavr 1.6 completes every SPI byte 100 us after the SPDR write, whatever the clock; the
+ * ATmega2560 takes 8 SCK periods (fosc/16 here: 8 us). A firmware with a bounded wait for
+ * SPIF (as ours has) would time out on every byte, so this hook, chained after the SPI
+ * module's own, moves the module's completion timer to the datasheet's byte time. */
+#define REG_SPCR 0x4C
+#define REG_SPSR 0x4D
+#define REG_SPDR 0x4E
+static avr_io_t *spi_io;
+static avr_cycle_timer_t spi_done_fn;
+
+static void spdr_write_hook(avr_t *a, avr_io_addr_t addr, uint8_t v, void *param)
+{
+    (void)addr; (void)v; (void)param;
+    if (!spi_done_fn) {
+        for (avr_cycle_timer_slot_p t = a->cycle_timers.timer; t; t = t->next)
+            if (t->param == spi_io)
+                spi_done_fn = t->timer;
+        if (!spi_done_fn)
+            return;
+    }
+    static const uint8_t div[4] = {4, 16, 64, 128};
+    uint32_t cycles = 8u * div[a->data[REG_SPCR] & 3];
+    if (a->data[REG_SPSR] & 1) /* SPI2X */
+        cycles /= 2;
+    avr_cycle_timer_cancel(a, spi_done_fn, spi_io);
+    avr_cycle_timer_register(a, cycles, spi_done_fn, spi_io);
 }
 
 static void portl_hook(avr_irq_t *irq, uint32_t value, void *param)
@@ -858,6 +890,7 @@ int main(int argc, char **argv)
     }
     if (!elf || report_us < CHUNK_US)
         return usage();
+    trace_spi = getenv("LFR_SIMAVR_TRACE_SPI") != NULL;
     /* The protocol owns stdout; anything else that prints (simavr, libc) goes to stderr. */
     out_fd = dup(1);
     dup2(2, 1);
@@ -899,6 +932,11 @@ int main(int argc, char **argv)
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT),
                             twi_out_hook, NULL);
     avr_register_io_write(avr, REG_TWCR, twcr_write_hook, NULL);
+    for (avr_io_t *io = avr->io_port; io; io = io->next)
+        if (io->kind && !strcmp(io->kind, "spi"))
+            spi_io = io;
+    if (spi_io)
+        avr_register_io_write(avr, REG_SPDR, spdr_write_hook, NULL);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_STATUS),
                             twi_status_hook, NULL);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('L'), IOPORT_IRQ_REG_PORT),
