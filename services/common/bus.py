@@ -11,7 +11,7 @@ Publishers take priority, congestion control and express from the topic registry
 full; zenoh waits at most ``transport/link/tx/queue/congestion_control/block/wait_before_close``
 and then closes that peer's transport ("Unable to push non droppable network message ...
 Closing transport!") and the put returns. Zenoh's default is 5 s; every session here sets
-:data:`BLOCK_WAIT_BEFORE_CLOSE_US`, so no service loop stalls longer than that behind a frozen
+:data:`BLOCK_WAIT_BEFORE_CLOSE_US`, so a service loop stalls at most that long per frozen
 subscriber (a killed one closes its socket and costs nothing).
 """
 
@@ -38,12 +38,12 @@ T = TypeVar("T")
 
 log = logging.getLogger(__name__)
 
-# The longest a BLOCK put may wait for room before zenoh gives that peer up [µs]. A live peer's
-# socket buffers take seconds of our traffic, so the queue fills only behind a reader stopped
-# for seconds; a frozen one then stalls the loop once for this long, and the robot stops
-# meanwhile (the gateway's 100 ms stream watchdog, the firmware's 250 ms one). Long enough that
-# a starved but live host never trips it: the longest put measured with the CPUs oversubscribed
-# is in docs/reliability.md, "QoS per key".
+# The longest a BLOCK put may wait for room before zenoh gives that peer up [µs]. A peer's
+# socket buffers take seconds of our traffic, so the queue stays full only behind a reader
+# stopped for seconds (or briefly, while our own sending thread waits for a CPU); a frozen
+# reader then stalls the loop once for this long, and the robot stops meanwhile (the gateway's
+# 100 ms stream watchdog, the firmware's 250 ms one). Long enough that a starved but live host
+# does not trip it: see docs/reliability.md, "QoS per key", for the puts measured under load.
 BLOCK_WAIT_BEFORE_CLOSE_US = 1_000_000
 
 
