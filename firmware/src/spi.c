@@ -17,7 +17,9 @@ void spi_init(void)
 
 uint8_t spi_xfer(uint8_t out)
 {
-    uint8_t guard = 255; /* 8 us per byte; bounded anyway so a fault cannot hang the loop */
+    /* 8 us per byte at 1 MHz (simavr's SPIF timing differs); bounded at ~1.5 ms anyway so
+     * a fault cannot hang the loop (the hardware watchdog would then reset the MCU) */
+    uint16_t guard = 4000;
     SPDR = out;
     while (!(SPSR & _BV(SPIF)) && --guard)
         ;
