@@ -19,10 +19,12 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from typing import cast
 
 from pydantic import Field
 
 from schemas.messages import (
+    Behavior,
     FollowerState,
     ForceSample,
     IntentionEstimate,
@@ -91,7 +93,8 @@ def to_command(sp: gen.MotionSetpoint, pub: Publisher[MotionCommand],
         lift_mps=sp.lift_mps,
         arm_mps=sp.arm_mps,
         outrigger=sp.outrigger,
-        behavior=sp.behavior,
+        # The generator raises UnknownBehaviorError on any other name.
+        behavior=cast(Behavior, sp.behavior),
         deadline_ns=sp.deadline_ns,
         estimate_seq=estimate_seq,
         emergency_stop=sp.estimate_stale or sp.ttc_stop,
