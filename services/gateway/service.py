@@ -246,8 +246,12 @@ class _Gateway:
             self.send(frame_from_command(msg), now)
 
     def tick(self, now: int) -> None:
+        was = self.link.phase
         self.link = lk.on_check(self.link, now, self.settings.link)
         if self.link.phase is lk.Phase.LOST:
+            if was is not lk.Phase.LOST:
+                # Say so before closing: closing a socket:// port can sleep for 0.3 s.
+                self.publish_status(now)
             self.close_port(now)
         if lk.should_open(self.link, now):
             self.open_port(now)
