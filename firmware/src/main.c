@@ -176,6 +176,7 @@ static void on_clear_faults(void)
 int main(void)
 {
     uint16_t reset_cause = wdt_boot(); /* first: MCUSR read and cleared, watchdog off */
+    static const uint8_t flush = 0x00;
     proto_frame_t ready;
     ctl_inputs_t in;
     uint8_t m, due;
@@ -199,7 +200,8 @@ int main(void)
 
     ready.type = PROTO_TYPE_READY;
     ready.u.ready_version = PROTO_VERSION;
-    send_frame(&ready); /* seq 0, every boot, before the first TELEMETRY */
+    uart_write(&flush, 1); /* a lone delimiter ends whatever a reset cut off mid-frame */
+    send_frame(&ready);    /* seq 0, every boot, before the first TELEMETRY */
 
     for (;;) {
         wdt_kick();

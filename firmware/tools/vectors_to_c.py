@@ -45,7 +45,8 @@ def frame_init(f: dict[str, Any]) -> str:
     else:
         r, s = v["ranges_mm"], v["range_status"]
         u = (
-            f".u.telemetry = {{{{{r[0]}, {r[1]}, {r[2]}, {r[3]}}}, {{{s[0]}, {s[1]}, {s[2]}, {s[3]}}}, "
+            f".u.telemetry = {{{{{r[0]}, {r[1]}, {r[2]}, {r[3]}}}, "
+            f"{{{s[0]}, {s[1]}, {s[2]}, {s[3]}}}, "
             f"{c_float(v['left_wheel_mm_s'])}, {c_float(v['right_wheel_mm_s'])}, "
             f"{c_float(v['lift_position_mm'])}, {c_float(v['arm_position_mm'])}, "
             f"{v['outrigger']}, 0x{v['faults']:04x}, {v['uptime_ms']}u, {v['last_command_seq']}}}"
@@ -71,7 +72,8 @@ def counts(rej: dict[str, int]) -> str:
 
 
 def main(src: str, dst: str) -> int:
-    v = json.load(open(src))
+    with open(src) as fh:
+        v = json.load(fh)
     out = [
         "/* generated from vectors.json by tools/vectors_to_c.py: do not edit */",
         "#include <stdint.h>",

@@ -3,8 +3,8 @@
 Protocol: docs/protocol.md (version 1), codec ``services.gateway.protocol``. The behaviour:
 
 * **Boot** (power-on, or a port open resetting the Mega): every motor stopped, the
-  outriggers held, READY (seq 0) sent once; last command seq 0xFFFF and WATCHDOG_TRIPPED
-  until the first accepted command. The reset cause (fault bits 9-11) latches until
+  outriggers held, a lone 0x00 then READY (seq 0) sent once; last command seq 0xFFFF and
+  WATCHDOG_TRIPPED until the first accepted command. The reset cause (fault bits 9-11) latches until
   CLEAR_FAULTS.
 * **MOTION_COMMAND**: a valid one whose ``seq_delta(seq, last accepted)`` is in
   ``[-STALE_SEQ_WINDOW, 0]`` is a duplicate or reordered old frame: dropped and counted
@@ -136,7 +136,8 @@ class Firmware:
         open does to a Mega).
         """
         self._reset(now_ns, reset_cause)
-        return self._send(ReadyFrame())
+        # a lone delimiter first: it ends whatever frame the reset cut off at the host
+        return b"\x00" + self._send(ReadyFrame())
 
     def _send(self, frame: ReadyFrame | TelemetryFrame) -> bytes:
         data = encode(frame, self.tx_seq)

@@ -50,6 +50,7 @@ def frames(data: bytes) -> list[object]:
 def test_boot_sends_ready_with_seq_zero_and_holds_motors() -> None:
     fw = Firmware()
     data = fw.boot(T0)
+    assert data[:1] == b"\x00"  # a lone delimiter flushes a frame the reset cut off
     decoded = Decoder().feed(data)
     assert [(d.seq, d.frame) for d in decoded] == [(0, ReadyFrame(1))]
     c = fw.control(T0)
