@@ -23,6 +23,12 @@ The test joins as the other host would, with the committed client file
   does not carry.
 * a ``vision`` session cannot eavesdrop motion/command nor declare another service's
   liveliness token.
+* a certificate of the project's CA without clientAuth in its extendedKeyUsage does not
+  authenticate a client (make-certs.sh gives services clientAuth only).
+* the keys: each container's is mode 0600, owned by the container user, who reads it.
+* bindings: with no LFR_ROUTER_LAN_BIND the LAN port is published on 127.0.0.1 only, and no
+  container on the follower network reaches the simulated firmware's port (the sim
+  rehearsal keeps compose.yaml's device isolation, test_device_isolation.py).
 
 Without the secure file, compose.yaml publishes the router on 127.0.0.1 only: the last test
 checks the published binding and that the port refuses connections on the host's other
@@ -413,6 +419,46 @@ def test_wrong_ca_on_the_client_side_moves_no_data(stack: Stack, monitor: Monito
     finally:
         bus.close()
     assert_reaches_nobody(result, "motion trusting another CA")
+
+
+def _sign(pki: Pki, out: Path, cn: str, usage: str) -> Path:
+    """A key and a certificate like make-certs.sh's, signed by the run's CA, with ``usage``."""
+    ca = pki.good / "ca"
+    out.mkdir()
+    ext = out / "ext.cnf"
+    ext.write_text(
+        f"basicConstraints=critical,CA:FALSE\nkeyUsage=critical,digitalSignature\n"
+        f"extendedKeyUsage={usage}\nsubjectAltName=DNS:{cn}\n"
+    )
+    steps = [
+        ["genpkey", "-algorithm", "EC", "-pkeyopt", "ec_paramgen_curve:P-256",
+         "-out", str(out / "key.pem")],
+        ["req", "-new", "-key", str(out / "key.pem"), "-subj", f"/O=lfr/CN={cn}",
+         "-out", str(out / "cert.csr")],
+        ["x509", "-req", "-in", str(out / "cert.csr"), "-CA", str(ca / "ca.crt"),
+         "-CAkey", str(ca / "ca.key"), "-CAserial", str(out / "ca.srl"), "-CAcreateserial",
+         "-days", "1", "-sha256", "-extfile", str(ext), "-out", str(out / "cert.pem")],
+    ]  # fmt: skip
+    for step in steps:
+        subprocess.run(["openssl", *step], check=True, capture_output=True, timeout=30)
+    return out
+
+
+def test_router_checks_the_client_certificates_usage(stack: Stack, tmp_path: Path) -> None:
+    """Only clientAuth authenticates a client: the CA's own ``motion`` with serverAuth is refused.
+
+    The same certificate with clientAuth links, so the usage is what decides.
+    """
+    ca = stack.pki.good / "ca" / "ca.crt"
+    server_only = _sign(stack.pki, tmp_path / "server_only", "motion", "serverAuth")
+    with pytest.raises(zenoh.ZError):
+        zenoh.open(tls_config(stack.endpoint, ca, server_only))
+    client = _sign(stack.pki, tmp_path / "client", "motion", "clientAuth")
+    bus = open_bus(tls_config(stack.endpoint, ca, client), "motion")
+    try:
+        assert bus.session.info.routers_zid(), "a clientAuth certificate of the CA did not link"
+    finally:
+        bus.close()
 
 
 def test_router_name_is_verified(stack: Stack) -> None:
