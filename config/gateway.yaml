@@ -6,7 +6,7 @@ write_timeout_s: 0.5
 poll_s: 0.002
 status_period_s: 1.0
 link:
-  stale_after_s: 0.1
+  stale_after_s: 0.06       # STOP after three silent 50 Hz periods: wheels at rest within 0.1 s
   stop_repeat_s: 0.1
   command_max_age_s: 0.25   # a command stamped longer ago is never forwarded, whatever its deadline
   clock_tolerance_s: 0.05   # nor one stamped further ahead (clocks: docs/reliability.md)

@@ -12,10 +12,10 @@ Forwarding (reference/reliability.md §1.1, R2 and R4):
   forwarded one is out of order and dropped too (``dropped_reordered``): a late duplicate
   must never undo a newer command. The order is kept against ``min(stamp, now)`` of the last
   forwarded command, so a stamp from the future cannot lock fresh commands out.
-* When nothing has been forwarded for ``stale_after_s`` (default 0.1 s, five periods at
-  50 Hz), the stream is stale: send STOP, and repeat it every ``stop_repeat_s`` while it stays
-  stale, so one lost STOP does not matter. The follower's own 250 ms watchdog stays the
-  guarantee; STOP is the fast path.
+* When nothing has been forwarded for ``stale_after_s`` (default 0.06 s, three periods at
+  50 Hz, so the wheels rest within 0.1 s of the last command), the stream is stale: send
+  STOP, and repeat it every ``stop_repeat_s`` while it stays stale, so one lost STOP does not
+  matter. The follower's own 250 ms watchdog stays the guarantee; STOP is the fast path.
 
 Link (waiting_for_ready → running → lost → reconnecting → waiting_for_ready ...):
 
@@ -50,7 +50,7 @@ class ParamsError(LinkError, ValueError):
 class LinkParams:
     """Timing of forwarding and link supervision [s]."""
 
-    stale_after_s: float = 0.1
+    stale_after_s: float = 0.06
     stop_repeat_s: float = 0.1
     command_max_age_s: float = 0.25
     clock_tolerance_s: float = DEFAULT_CLOCK_TOLERANCE_S

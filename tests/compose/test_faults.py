@@ -64,9 +64,20 @@ from tests.compose.conftest import Compose, ComposeError, announce
 
 ROBOT = "r1"
 VICTIMS = ("intention", "motion", "gateway", "leader_sensor", "vision")
+# The key each victim publishes, to time its restart to its first message.
+OWN_KEY = {
+    "intention": "intention/estimate",
+    "motion": "motion/command",
+    "gateway": "follower/link",
+    "leader_sensor": "leader/force",
+    "vision": "leader/step_length",
+}
 FAULTS = ("kill", "stop", "pause")
 CASES = [(v, f) for v in VICTIMS for f in FAULTS] + [("leader_side", "cut")]
 WATCHDOG_S = 0.25  # services/sim_follower/firmware.py WATCHDOG_TIMEOUT_NS
+# Where the gateway lives it stops the wheels itself: STOP once nothing fresh has come for
+# its stale limit (config/gateway.yaml), or the emergency-stop command of a stale estimate.
+GATEWAY_STOP_S = 0.1
 # Observation slack: one world step (100 Hz) plus one sim/truth period (100 Hz in compose).
 SLACK_S = 0.02
 FAULT_S = 2.0  # how long each fault lasts
@@ -117,12 +128,26 @@ class Observer:
     commands: list[MotionCommand] = field(default_factory=list)
     links: list[DeviceStatus] = field(default_factory=list)
 
+    # When each key first carried a message after ``mark`` (arrival time, wall clock [ns]).
+    mark_ns: int = 0
+    first_after_mark: dict[str, int] = field(default_factory=dict)
+
     def __post_init__(self) -> None:
         cap = 1_000_000
         self._truth: Inbox[SimTruth] = self.bus.subscribe(SIM_TRUTH, capacity=cap)
         self._est: Inbox[IntentionEstimate] = self.bus.subscribe(ESTIMATE, capacity=cap)
         self._cmd: Inbox[MotionCommand] = self.bus.subscribe(MOTION_COMMAND, capacity=cap)
         self._link: Inbox[DeviceStatus] = self.bus.subscribe(FOLLOWER_LINK, capacity=cap)
+        self._leader = self.bus.subscribe_raw(f"lfr/{ROBOT}/leader/*", capacity=cap)
+
+    def mark(self, stamp_ns: int) -> None:
+        """Start timing every key's first message from ``stamp_ns``."""
+        self.drain()
+        self.mark_ns, self.first_after_mark = stamp_ns, {}
+
+    def _note(self, key: str, recv_ns: int) -> None:
+        if recv_ns > self.mark_ns:
+            self.first_after_mark.setdefault(key.removeprefix(f"lfr/{ROBOT}/"), recv_ns)
 
     def reset(self) -> None:
         """Forget what was seen, keeping the newest link status as a counter baseline."""
@@ -131,10 +156,13 @@ class Observer:
         self.links = self.links[-1:]
 
     def drain(self) -> None:
-        self.truths += [r.msg for r in self._truth.poll()]
-        self.estimates += [r.msg for r in self._est.poll()]
-        self.commands += [r.msg for r in self._cmd.poll()]
-        self.links += [r.msg for r in self._link.poll()]
+        for inbox, seen in ((self._truth, self.truths), (self._est, self.estimates),
+                            (self._cmd, self.commands), (self._link, self.links)):  # fmt: skip
+            for received in inbox.poll():
+                seen.append(received.msg)
+                self._note(received.key, received.recv_ns)
+        for sample in self._leader.poll():
+            self._note(sample.key, sample.recv_ns)
 
     def watch(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -314,10 +342,15 @@ def _link_counter(links: list[DeviceStatus], name: str, since_ns: int) -> int:
     return grown
 
 
+# sim/truth runs at 100 Hz but may drop towards a starved test (QoS: DROP); 30 ms is
+# 1.5 commands at 50 Hz, inside ACCOUNT_TOLERANCE.
+TRUTH_MATCH_NS = 30_000_000
+
+
 def _truth_at(obs: Observer, stamp_ns: int) -> SimTruth | None:
-    """The sim/truth sample nearest to ``stamp_ns``, if one is within 15 ms of it."""
+    """The sim/truth sample nearest to ``stamp_ns``, if one is within 30 ms of it."""
     near = min(obs.truths, key=lambda t: abs(t.header.stamp_ns - stamp_ns), default=None)
-    if near is None or abs(near.header.stamp_ns - stamp_ns) > 15_000_000:
+    if near is None or abs(near.header.stamp_ns - stamp_ns) > TRUTH_MATCH_NS:
         return None
     return near
 
@@ -412,6 +445,8 @@ class Figures:
     dropped_late: int
     forwarded: int
     received: int
+    docker_s: float  # the docker CLI's restore (start, unpause, network connect)
+    first_own_s: float  # restore to the victim's first message on its own key
 
 
 RESULTS: list[Figures] = []
@@ -429,11 +464,13 @@ def stack(compose_project: Compose, pytestconfig: pytest.Config) -> Iterator[Com
         yield compose_project
     finally:
         lines = [f"{f.case:<22} {f.stop_s * 1e3:6.0f} {f.fault_to_stop_s * 1e3:9.0f}"
-                 f" {f.resume_s:8.2f} {f.dropped_late:7d} {f.forwarded:6d} {f.received:6d}"
+                 f" {f.resume_s:8.2f} {f.docker_s:7.2f} {f.first_own_s:7.2f}"
+                 f" {f.dropped_late:7d} {f.forwarded:6d} {f.received:6d}"
                  for f in RESULTS]  # fmt: skip
-        head = (f"{'case':<22} {'stop':>6} {'fault->':>9} {'resume':>8} {'late':>7}"
-                f" {'fwd':>6} {'recv':>6}")  # fmt: skip
-        unit = f"{'':<22} {'[ms]':>6} {'stop [ms]':>9} {'[s]':>8} {'drops':>7}"
+        head = (f"{'case':<22} {'stop':>6} {'fault->':>9} {'resume':>8} {'docker':>7}"
+                f" {'own msg':>7} {'late':>7} {'fwd':>6} {'recv':>6}")  # fmt: skip
+        unit = (f"{'':<22} {'[ms]':>6} {'stop [ms]':>9} {'[s]':>8} {'[s]':>7} {'[s]':>7}"
+                f" {'drops':>7}")  # fmt: skip
         total = time.monotonic() - started
         announce(pytestconfig, "\n--- faults under compose ---\n" + "\n".join([head, unit, *lines])
              + f"\nmodule total: {total:.0f} s (stack up to down)")  # fmt: skip
@@ -469,9 +506,11 @@ def test_fault_stops_the_follower_and_the_pipeline_resumes(
         _inject(fault, target)
         obs.watch(FAULT_S)
         restore_ns = time.time_ns()
+        obs.mark(restore_ns)
     finally:
         # Always give the container (or network) back, so the next case has a stack.
         _restore(fault, target)
+    docker_s = (time.time_ns() - restore_ns) / 1e9 if restore_ns else float("nan")
     back = obs.until(lambda: _resumed(obs, restore_ns) is not None, RESUME_S + 1.0)
     # One more link status period: commands held back by the fault reach the gateway after
     # the restore, and its counters say so only in the next periodic status.
@@ -482,6 +521,7 @@ def test_fault_stops_the_follower_and_the_pipeline_resumes(
     resumed = _resumed(obs, restore_ns)
     late = _link_counter(obs.links, "dropped_late", fault_ns)
     accounts = _forwarded_vs_received(obs, fault_ns - round(LINK_STATUS_PERIOD_S * 1e9))
+    own_first_ns = obs.first_after_mark.get(OWN_KEY.get(victim, ""))
     figures = Figures(
         f"{victim} {fault}",
         stop.after_last_command_s,
@@ -490,16 +530,21 @@ def test_fault_stops_the_follower_and_the_pipeline_resumes(
         late,
         sum(f for f, _ in accounts),
         sum(r for _, r in accounts),
+        docker_s,
+        (own_first_ns - restore_ns) / 1e9 if own_first_ns else float("nan"),
     )
     RESULTS.append(figures)
     print(f"\n{figures.case}: wheels stopped {figures.stop_s * 1e3:.0f} ms after the last valid"
           f" command ({figures.fault_to_stop_s * 1e3:.0f} ms after the fault); resumed in"
-          f" {figures.resume_s:.2f} s ({resumed}); gateway dropped_late +{late}; forwarded"
+          f" {figures.resume_s:.2f} s ({resumed}); docker restore {docker_s:.2f} s, first own"
+          f" message {figures.first_own_s:.2f} s; gateway dropped_late +{late}; forwarded"
           f" {figures.forwarded}, follower received {figures.received}")  # fmt: skip
 
     case = figures.case
-    assert stop.after_last_command_s <= WATCHDOG_S + SLACK_S, (
+    bound_s = WATCHDOG_S if victim == "gateway" else GATEWAY_STOP_S
+    assert stop.after_last_command_s <= bound_s + SLACK_S, (
         f"{case}: wheels stopped {stop.after_last_command_s:.3f} s after the last valid command"
+        f" (bound {bound_s} s + {SLACK_S} s observation)"
     )
     assert stop.after_fault_s <= FAULT_TO_STOP_MAX_S, (
         f"{case}: the wheels came to rest only {stop.after_fault_s:.3f} s after the fault"

@@ -90,18 +90,19 @@ def test_reordered_command_dropped() -> None:
 
 
 def test_stop_when_stale_and_repeated() -> None:
+    p = lk.LinkParams(stale_after_s=0.1)
     fw = lk.Forwarder()
-    fw, _ = lk.on_command(fw, 0, 10**12, now_ns=0, params=P)
-    fw, stop = lk.on_tick(fw, 100 * MS, P)
+    fw, _ = lk.on_command(fw, 0, 10**12, now_ns=0, params=p)
+    fw, stop = lk.on_tick(fw, 100 * MS, p)
     assert not stop  # exactly at the limit: not yet stale
-    fw, stop = lk.on_tick(fw, 100 * MS + 1, P)
+    fw, stop = lk.on_tick(fw, 100 * MS + 1, p)
     assert stop and fw.stops_sent == 1
-    fw, stop = lk.on_tick(fw, 150 * MS, P)
+    fw, stop = lk.on_tick(fw, 150 * MS, p)
     assert not stop
-    fw, stop = lk.on_tick(fw, 200 * MS + 1, P)
+    fw, stop = lk.on_tick(fw, 200 * MS + 1, p)
     assert stop and fw.stops_sent == 2
-    fw, _ = lk.on_command(fw, 210 * MS, 10**12, now_ns=210 * MS, params=P)  # stream resumes
-    fw, stop = lk.on_tick(fw, 250 * MS, P)
+    fw, _ = lk.on_command(fw, 210 * MS, 10**12, now_ns=210 * MS, params=p)  # stream resumes
+    fw, stop = lk.on_tick(fw, 250 * MS, p)
     assert not stop and fw.last_stop_ns is None
 
 
