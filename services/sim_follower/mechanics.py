@@ -22,6 +22,8 @@ WHEEL_MAX_MM_S = 1000.0
 LIFT_MAX_MM_S = 40.0
 ARM_MAX_MM_S = 30.0
 OUTRIGGER_MM_S = 10.0
+WHEEL_ACC_MM_S2 = 1000.0
+WHEEL_DEC_MM_S2 = 2000.0  # the watchdog's SoftStop decelerates at this
 SPD_PER_STEP_S = 67.108864  # L6470 Run SPD / SPEED LSB per full step/s
 
 # Steps per mm by motor index (board.h BOARD_MOTOR_*: left, right, lift, arm, outrigger).

@@ -17,6 +17,7 @@ Pure: time arrives as arguments (cycle counts and ``now_ns``), randomness from t
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -198,6 +199,12 @@ class LinkMonitor:
         self.last_command_ns: int | None = None
         self.faults = Fault.WATCHDOG_TRIPPED  # nothing heard yet: the motors are not driven
         self.telemetry = 0
+        # The MCU's cycle count when the last valid command entered its UART: the first
+        # report whose consumed-byte count covers the command's last byte (the bytes then
+        # still wait in the 64-byte FIFO, so ages can only overstate).
+        self.last_command_cycle: int | None = None
+        self._sent = 0  # host bytes handed to the harness
+        self._pending: deque[int] = deque(maxlen=64)  # stream offsets ending a valid command
 
     def reset(self) -> None:
         """A new connection: partial frames on either side belong to the old one."""
@@ -205,10 +212,29 @@ class LinkMonitor:
         self.mcu = Decoder()
 
     def from_host(self, data: bytes, now_ns: int) -> None:
-        for d in self.host.feed(data):
-            if isinstance(d.frame, MotionFrame):
-                self.commands_received += 1
-                self.last_command_ns = now_ns
+        start = 0
+        while start < len(data):  # frame by frame, to know where each one ends
+            end = data.find(b"\x00", start)
+            end = len(data) if end < 0 else end + 1
+            for d in self.host.feed(data[start:end]):
+                if isinstance(d.frame, MotionFrame):
+                    self.commands_received += 1
+                    self.last_command_ns = now_ns
+                    self._pending.append(self._sent + end)
+            start = end
+        self._sent += len(data)
+
+    def on_status(self, status: link.Status) -> None:
+        consumed = status.rx_fed + status.rx_dropped
+        while self._pending and self._pending[0] <= consumed:
+            self._pending.popleft()
+            self.last_command_cycle = status.cycle
+
+    def command_age_s(self, cycle: int | None, frequency_hz: int) -> float | None:
+        """Age of the last valid command on the simulated MCU's clock."""
+        if self.last_command_cycle is None or cycle is None:
+            return None
+        return max(0, cycle - self.last_command_cycle) / frequency_hz
 
     def from_mcu(self, data: bytes) -> None:
         for d in self.mcu.feed(data):

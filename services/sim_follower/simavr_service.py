@@ -39,7 +39,9 @@ def truth_message(
 
     truth = body.truth(mono_ns, monitor)
     r = truth.robot
-    last = monitor.last_command_ns
+    # On the simulated MCU's clock: the firmware's watchdog runs on it, and a simulator that
+    # falls behind the wall clock must not look like a slow watchdog (or hide one).
+    age = monitor.command_age_s(body.last_cycle, body.frequency_hz)
     gap = clearance(
         r.pose, body.params.robot.footprint, body.segments, discs_at(body.world, truth.world_t_s)
     )
@@ -53,7 +55,7 @@ def truth_message(
         collisions=truth.collision_count,
         in_collision=bool(truth.contacts),
         nearest_obstacle_m=gap,
-        last_command_age_s=None if last is None else max(0, mono_ns - last) / 1e9,
+        last_command_age_s=age,
         commands_received=monitor.commands_received,
         obstacles=_obstacles(body.world, truth.world_t_s),
     )  # fmt: skip
@@ -87,6 +89,19 @@ class Bridge:
         self.boot_hold_us = boot_hold_us
         self.switches: tuple[bool, bool] | None = None
         self.events = 0
+        self._pace_mark: tuple[int, int] | None = None  # (cycle, mono ns)
+
+    def _pace(self, cycle: int, mono_ns: int) -> None:
+        """Log how fast simulated time runs against the wall clock, every 10 s."""
+        if self._pace_mark is None:
+            self._pace_mark = (cycle, mono_ns)
+            return
+        c0, m0 = self._pace_mark
+        if mono_ns - m0 >= 10_000_000_000:
+            ratio = (cycle - c0) / self.body.frequency_hz / ((mono_ns - m0) / 1e9)
+            log.log(logging.WARNING if ratio < 0.95 else logging.INFO,
+                    "simulated MCU time runs at %.2f x the wall clock", ratio)  # fmt: skip
+            self._pace_mark = (cycle, mono_ns)
 
     def connected(self) -> None:
         """A port open: the MCU resets and sits in its bootloader for a while."""
@@ -104,6 +119,8 @@ class Bridge:
                 out += rec.data
             elif isinstance(rec, link.Status):
                 self.body.on_status(rec, mono_ns)
+                self.monitor.on_status(rec)
+                self._pace(rec.cycle, mono_ns)
             elif isinstance(rec, link.Event):
                 self.events += 1
                 log.info("simavr: %s (cycle %d)", rec.text, rec.cycle)
