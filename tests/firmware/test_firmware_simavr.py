@@ -1,0 +1,194 @@
+"""The follower firmware's ELF, unmodified, on simavr with the board around it (firmware/sim/):
+boot and READY, TELEMETRY rate, commands to L6470 speeds, the 250 ms watchdog, the three ways
+of stopping, the ordering window, a latched driver fault and the outrigger run.
+
+Paced at a quarter of the wall clock (speed 0.25) so that the commands keep their 20 ms period
+in simulated time even when this process stalls on a loaded machine. docs/protocol.md
+section 5 and docs/firmware.md are the spec.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+
+from services.gateway import protocol as p
+from services.sim_follower import simavr_link as link
+from services.sim_follower.simavr_process import Harness
+from tests.firmware.simavr_helpers import FREQ, HARNESS, Pump, build_firmware, build_harness
+
+WHEEL_STEPS_PER_MM = 1000.0 / (3.14159265 * 150.0)  # firmware/src/mechanics.h
+OCD = 0x1000  # L6470 STATUS overcurrent flag (active low on the chip)
+SPEED = 0.25  # simulated seconds per wall second
+
+
+@pytest.fixture(scope="module")
+def elf() -> object:
+    build_harness()
+    return build_firmware()
+
+
+class Rig:
+    """A harness running the firmware, with the host side's decoder and a command stream."""
+
+    def __init__(self, pump: Pump) -> None:
+        self.p = pump
+        self.dec = p.Decoder()
+        self.frames: list[tuple[float, p.Decoded]] = []
+        self.seen = 0
+        self.seq = 100
+
+    def pump(self) -> None:
+        self.p.once(0.01)
+        data = bytes(self.p.uart[self.seen :])
+        self.seen = len(self.p.uart)
+        t = self.p.sim_s() if self.p.statuses else 0.0
+        self.frames += [(t, d) for d in self.dec.feed(data)]
+
+    def settle(self, sim_s: float) -> None:
+        end = self.now() + sim_s
+        while self.now() < end:
+            self.pump()
+
+    def now(self) -> float:
+        while not self.p.statuses:
+            self.p.once(0.05)
+        return self.p.sim_s()
+
+    def send(self, frame: p.Frame, seq: int | None = None) -> int:
+        if seq is None:
+            seq, self.seq = self.seq, p.next_seq(self.seq)
+        self.p.h.send(link.uart(p.encode(frame, seq)))
+        return seq
+
+    def drive(self, sim_s: float, frame: p.MotionFrame) -> None:
+        """One command every 20 ms of simulated time for ``sim_s``."""
+        end = self.now() + sim_s
+        while self.now() < end:
+            self.send(frame)
+            self.settle(0.02)
+
+    def telemetry(self) -> list[p.TelemetryFrame]:
+        return [d.frame for _, d in self.frames if isinstance(d.frame, p.TelemetryFrame)]
+
+    def drivers(self) -> tuple[link.Driver, ...]:
+        return self.p.last.drivers
+
+
+@pytest.fixture
+def rig(elf: object) -> Iterator[Rig]:
+    from tests.firmware.simavr_helpers import ELF
+
+    h = Harness(ELF, HARNESS, speed=SPEED, report_us=1000)
+    r = Rig(Pump(h))
+    try:
+        h.send(link.ranges([(350, 0), (8190, 2), (1200, 0), (500, 4)]))
+        r.settle(0.1)
+        yield r
+    finally:
+        h.close()
+
+
+def test_boot_flushes_then_ready_then_telemetry_at_50_hz(rig: Rig) -> None:
+    rig.settle(1.0)
+    ready = p.encode(p.ReadyFrame(), 0)
+    assert bytes(rig.p.uart[: 1 + len(ready)]) == b"\x00" + ready
+    seqs = [d.seq for _, d in rig.frames]
+    assert seqs == list(range(len(seqs)))  # READY is seq 0, then +1 per frame
+    # every frame here is READY or TELEMETRY: their delimiters, timed by the UART records
+    ends = [i for i, b in enumerate(rig.p.uart) if b == 0][2:]  # past the flush and READY
+    times = [max(c for c, off in rig.p.uart_cycles if off <= i) / FREQ for i in ends]
+    times = [t for t in times if t >= 0.2]
+    rate = (len(times) - 1) / (times[-1] - times[0])
+    assert 48.5 <= rate <= 51.5
+    t = rig.telemetry()[-1]
+    assert t.ranges_mm == (350, 8190, 1200, 500) and t.range_status == (0, 2, 0, 4)
+    assert t.faults & p.Fault.WATCHDOG_TRIPPED and t.last_command_seq == 0xFFFF
+    assert not t.faults & p.Fault.TOF_FAILED
+    assert rig.dec.rejected_total == 0
+
+
+def test_commands_set_wheel_speeds_and_the_watchdog_stops_them(rig: Rig) -> None:
+    rig.drive(0.5, p.MotionFrame(200.0, -200.0, 0.0, 0.0))
+    d = rig.drivers()
+    assert d[0].speed_steps_s == pytest.approx(200.0 * WHEEL_STEPS_PER_MM, rel=1e-3)
+    assert d[1].speed_steps_s == pytest.approx(-200.0 * WHEEL_STEPS_PER_MM, rel=1e-3)
+    t = rig.telemetry()[-1]
+    assert (t.left_wheel_mm_s, t.right_wheel_mm_s) == pytest.approx((200.0, -200.0), rel=1e-3)
+    assert not t.faults & p.Fault.WATCHDOG_TRIPPED
+    assert -3 <= p.seq_delta(t.last_command_seq, rig.seq - 1) <= 0  # TELEMETRY lags <= 40 ms
+    fed = rig.p.last.rx_fed
+    rig.send(p.MotionFrame(200.0, -200.0, 0.0, 0.0))
+    rig.settle(0.4)  # then silence
+    arrival = next(s.cycle for s in rig.p.statuses if s.rx_fed >= fed + 25) / FREQ
+    cruising = 200.0 * WHEEL_STEPS_PER_MM - 1.0
+    slowing = [s for s in rig.p.statuses if abs(s.drivers[0].speed_steps_s) < cruising]
+    stop = next(s.cycle for s in slowing if s.cycle / FREQ > arrival) / FREQ
+    assert 0.248 <= stop - arrival <= 0.257  # 250 ms, 1 ms clock, one loop pass, 1 ms reports
+    assert rig.drivers()[0].speed_steps_s == 0.0  # SoftStop ramps down and holds
+    assert rig.telemetry()[-1].faults & p.Fault.WATCHDOG_TRIPPED
+
+
+def test_stop_frame_decelerates_and_emergency_flag_stops_at_once(rig: Rig) -> None:
+    v = 300.0 * WHEEL_STEPS_PER_MM
+    rig.drive(0.6, p.MotionFrame(300.0, 300.0, 0.0, 0.0))
+    rig.send(p.StopFrame(p.StopReason.STREAM_STALE))
+    rig.settle(0.05)
+    soft = rig.drivers()[0].speed_steps_s
+    assert 0.0 < soft < v  # SoftStop: decelerating on DEC, not stopped dead
+    rig.settle(0.05)
+    assert rig.telemetry()[-1].faults & p.Fault.EMERGENCY_STOP
+    rig.drive(0.6, p.MotionFrame(300.0, 300.0, 0.0, 0.0))  # a command ends the stop
+    assert rig.drivers()[0].speed_steps_s == pytest.approx(v, rel=1e-3)
+    rig.send(p.MotionFrame(300.0, 300.0, 0.0, 0.0, flags=p.CommandFlags.EMERGENCY_STOP))
+    rig.settle(0.01)
+    assert rig.drivers()[0].speed_steps_s == 0.0  # HardStop
+    rig.settle(0.05)
+    assert rig.telemetry()[-1].faults & p.Fault.EMERGENCY_STOP
+
+
+def test_duplicate_and_old_seqs_are_dropped(rig: Rig) -> None:
+    rig.drive(0.3, p.MotionFrame(100.0, 100.0, 0.0, 0.0))
+    last, before = rig.seq - 1, len(rig.telemetry())
+    rig.send(p.MotionFrame(400.0, 400.0, 0.0, 0.0), seq=last)
+    rig.send(p.MotionFrame(400.0, 400.0, 0.0, 0.0), seq=(last - 20) % 65536)
+    rig.settle(0.1)
+    assert rig.drivers()[0].speed_steps_s == pytest.approx(100.0 * WHEEL_STEPS_PER_MM, rel=1e-3)
+    flagged = [bool(t.faults & p.Fault.RX_REJECTED) for t in rig.telemetry()[before:]]
+    assert 1 <= flagged.count(True) <= 2 and not flagged[-1]  # one interval each, then clear
+    assert rig.telemetry()[-1].last_command_seq == last
+    rig.send(p.MotionFrame(400.0, 400.0, 0.0, 0.0), seq=0)  # a restarted host: accepted
+    rig.settle(0.05)
+    assert rig.telemetry()[-1].last_command_seq == 0
+
+
+def test_driver_fault_latches_hiz_until_clear_faults(rig: Rig) -> None:
+    go = p.MotionFrame(100.0, 100.0, 0.0, 0.0)
+    rig.drive(0.3, go)
+    rig.p.h.send(link.fault(1, OCD))  # right wheel overcurrent
+    rig.drive(0.1, go)
+    assert all(d.hiz for d in rig.drivers()[:2])  # both wheels off
+    assert rig.telemetry()[-1].faults & p.Fault.WHEEL_DRIVER
+    rig.p.h.send(link.fault(1, 0))
+    rig.drive(0.1, go)
+    assert rig.drivers()[0].hiz and rig.telemetry()[-1].faults & p.Fault.WHEEL_DRIVER
+    rig.send(p.MotionFrame(100.0, 100.0, 0.0, 0.0, flags=p.CommandFlags.CLEAR_FAULTS))
+    rig.drive(0.5, go)
+    assert rig.drivers()[0].speed_steps_s == pytest.approx(100.0 * WHEEL_STEPS_PER_MM, rel=1e-3)
+    assert not rig.telemetry()[-1].faults & p.Fault.WHEEL_DRIVER
+
+
+def test_outriggers_run_to_the_deployed_switch(rig: Rig) -> None:
+    rig.p.h.send(link.switches(True, False))
+    deploy = p.MotionFrame(0.0, 0.0, 0.0, 0.0, p.Outrigger.DEPLOY)
+    rig.drive(0.3, deploy)
+    assert rig.drivers()[4].speed_steps_s > 0.0  # deploying: forward
+    rig.p.h.send(link.switches(False, False))
+    before = len(rig.telemetry())
+    rig.drive(0.1, deploy)
+    assert p.OutriggerState.MOVING in {t.outrigger for t in rig.telemetry()[before:]}
+    rig.p.h.send(link.switches(False, True))
+    rig.drive(0.1, deploy)
+    assert rig.drivers()[4].speed_steps_s == 0.0  # HardStop on the switch
+    assert rig.telemetry()[-1].outrigger is p.OutriggerState.DEPLOYED
