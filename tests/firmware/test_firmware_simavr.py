@@ -9,6 +9,7 @@ section 5 and docs/firmware.md are the spec.
 
 from __future__ import annotations
 
+import random
 from collections.abc import Iterator
 
 import pytest
@@ -192,3 +193,26 @@ def test_outriggers_run_to_the_deployed_switch(rig: Rig) -> None:
     rig.drive(0.1, deploy)
     assert rig.drivers()[4].speed_steps_s == 0.0  # HardStop on the switch
     assert rig.telemetry()[-1].outrigger is p.OutriggerState.DEPLOYED
+
+
+def test_a_flood_of_garbage_neither_starves_commands_nor_resets_the_mcu(rig: Rig) -> None:
+    """7.5 kB/s of random bytes between the commands (65 % of the line): nothing is lost."""
+    rng = random.Random(7)
+    go = p.MotionFrame(150.0, 150.0, 0.0, 0.0)
+    rig.drive(0.3, go)
+    before, boots, first = len(rig.telemetry()), rig.p.last.boots, len(rig.p.statuses)
+    end = rig.now() + 1.0
+    while rig.now() < end:
+        junk = bytes(rng.randrange(256) for _ in range(150))
+        rig.p.h.send(link.uart(junk + b"\x00"))  # the delimiter ends the junk's last chunk
+        rig.send(go)
+        rig.settle(0.02)
+    after = rig.telemetry()[before:]
+    assert len(after) >= 45
+    assert not any(t.faults & p.Fault.WATCHDOG_TRIPPED for t in after)
+    assert sum(bool(t.faults & p.Fault.RX_REJECTED) for t in after) >= len(after) // 2
+    assert rig.drivers()[0].speed_steps_s == pytest.approx(150.0 * WHEEL_STEPS_PER_MM, rel=1e-3)
+    assert rig.p.last.boots == boots  # the hardware watchdog never fired
+    longest = max(st.wdr_max_gap_cycles for st in rig.p.statuses[first:])
+    print(f"longest loop pass during the flood: {longest / FREQ * 1e3:.2f} ms")
+    assert longest < 0.003 * FREQ  # loop passes stay short
