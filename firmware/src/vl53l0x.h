@@ -33,7 +33,8 @@ typedef struct {
     uint16_t samples;                /* samples read, wrapping */
 } tof_readings_t;
 
-/* Boot: assign the addresses and start ranging. Blocking but bounded (< 200 ms worst case);
+/* Boot: assign the addresses and start ranging. Blocking but bounded (< 240 ms worst case:
+ * 4 x (3 ms + 9 transactions x 6 ms) with every transaction timing out);
  * calls tick() while waiting (the firmware kicks its watchdog there). Returns the bit mask
  * of sensors that came up. */
 uint8_t tof_boot(uint32_t (*now_ms)(void), void (*tick)(void));
