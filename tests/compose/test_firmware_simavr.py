@@ -71,25 +71,25 @@ def test_gateway_sigkill_stops_the_real_firmware(
         return False
 
     try:
-        logs = simavr_stack.logs("sim_follower")
-        fresh_moving = (
-            lambda: (
-                len(truths) >= 5
-                and all(  # noqa: E731
-                    _moving(t) and (t.last_command_age_s or 1.0) < 0.1 for t in truths[-5:]
-                )
+
+        def fresh_moving() -> bool:
+            tail = truths[-5:]
+            return len(tail) == 5 and all(
+                _moving(t) and (t.last_command_age_s or 1.0) < 0.1 for t in tail
             )
-        )
-        assert watch(90.0, fresh_moving), "the wheels never turned on the real firmware"
-        logs = simavr_stack.logs("sim_follower")
+
         gateway = simavr_stack.container_id("gateway")
+        assert watch(90.0, fresh_moving), "the wheels never turned on the real firmware"
         kill_ns = time.time_ns()
         _docker("kill", "-s", "KILL", gateway)
         watch(1.5)
-        down = [t for t in truths if t.header.stamp_ns > kill_ns]
-        peak = max(range(len(down)), key=lambda i: abs(down[i].left_wheel_mps))
-        top = abs(down[peak].left_wheel_mps)
-        slowing = next(t for t in down[peak:] if abs(t.left_wheel_mps) < top - 0.001)
+        before = [t for t in truths if t.header.stamp_ns <= kill_ns][-1:]
+        down = before + [t for t in truths if t.header.stamp_ns > kill_ns]
+        speed = [max(abs(t.left_wheel_mps), abs(t.right_wheel_mps)) for t in down]
+        peak = max(range(len(down)), key=lambda i: speed[i])
+        top = speed[peak]
+        assert top > MOVING_MPS, f"not moving at the kill: {down[:3]}"
+        slowing = next(t for t, v in zip(down[peak:], speed[peak:], strict=True) if v < top - 0.001)
         rest = next(t for t in down[peak:] if not _moving(t))
         assert slowing.last_command_age_s is not None and rest.last_command_age_s is not None
         still = [t for t in down if t.header.stamp_ns >= rest.header.stamp_ns]
@@ -98,6 +98,7 @@ def test_gateway_sigkill_stops_the_real_firmware(
         truths.clear()
         assert watch(30.0, lambda: any(_moving(t) for t in truths)), "no motion after restart"
         first = next(t for t in truths if _moving(t))
+        logs = simavr_stack.logs("sim_follower")
     finally:
         bus.close()
     announce(
