@@ -4,6 +4,7 @@
 
 #include <avr/interrupt.h>
 #include <avr/io.h>
+#include <util/delay.h>
 #include <util/twi.h>
 
 #include "board.h"
@@ -97,11 +98,27 @@ uint8_t twi_status(void)
     return state;
 }
 
+/* A slave stopped mid-byte can hold SDA low for ever: with the TWI unit off, clock SCL by
+ * hand (at most 9 pulses, ~100 us) until it lets go. Runs only after a timeout. */
+static void bus_recover(void)
+{
+    uint8_t i;
+    const uint8_t scl = _BV(BOARD_TWI_SCL_PIN), sda = _BV(BOARD_TWI_SDA_PIN);
+    TWCR = 0; /* the pins become plain GPIO: inputs with the pull-ups from twi_init */
+    for (i = 0; i < 9 && !(PIND & sda); i++) {
+        PORTD &= (uint8_t)~scl;
+        DDRD |= scl; /* SCL low */
+        _delay_us(5);
+        DDRD &= (uint8_t)~scl;
+        PORTD |= scl; /* SCL released */
+        _delay_us(5);
+    }
+    TWCR = _BV(TWEN);
+}
+
 void twi_abort(void)
 {
-    if (state == TWI_BUSY) {
-        TWCR = 0; /* disabling the unit releases SCL and SDA */
-        TWCR = _BV(TWEN);
-    }
+    if (state == TWI_BUSY)
+        bus_recover();
     state = TWI_IDLE;
 }

@@ -2,7 +2,7 @@
  *
  * A transaction writes wn bytes and then (repeated start) reads rn bytes. The caller starts it,
  * polls twi_status() from its loop, and aborts it after its own timeout (twi_abort), which
- * releases the bus. 400 kHz (board.h).
+ * releases the bus (clocking SCL by hand if a slave holds SDA low). 400 kHz (board.h).
  */
 #ifndef LFR_TWI_H
 #define LFR_TWI_H
