@@ -216,3 +216,26 @@ def test_a_flood_of_garbage_neither_starves_commands_nor_resets_the_mcu(rig: Rig
     longest = max(st.wdr_max_gap_cycles for st in rig.p.statuses[first:])
     print(f"longest loop pass during the flood: {longest / FREQ * 1e3:.2f} ms")
     assert longest < 0.003 * FREQ  # loop passes stay short
+
+
+def test_a_sensor_that_stops_sampling_reports_a_timeout_and_tof_failed(elf: object) -> None:
+    """Samples 150 ms apart (the harness's --tof-period-us): past 100 ms without one, the
+    firmware reports 65535 / status 5 and TOF_FAILED, and the next sample clears both."""
+    from tests.firmware.simavr_helpers import ELF
+
+    h = Harness(ELF, HARNESS, speed=SPEED, report_us=1000,
+                extra_args=("--tof-period-us", "150000"))  # fmt: skip
+    rig = Rig(Pump(h))
+    try:
+        h.send(link.ranges([(350, 0), (400, 0), (450, 0), (500, 0)]))
+        rig.settle(1.2)
+        tele = [d.frame for t, d in rig.frames if t > 0.3 and isinstance(d.frame, p.TelemetryFrame)]
+        timed_out = [t for t in tele if t.ranges_mm[0] == 65535]
+        fresh = [t for t in tele if t.ranges_mm == (350, 400, 450, 500)]
+        assert timed_out and fresh  # both phases, alternating with the 150 ms samples
+        assert all(t.range_status[0] == 5 and t.faults & p.Fault.TOF_FAILED for t in timed_out)
+        assert all(t.range_status == (0, 0, 0, 0) for t in fresh)
+        assert any(not t.faults & p.Fault.TOF_FAILED for t in fresh)
+        assert 0.1 < len(timed_out) / len(tele) < 0.6  # ~ (150 - 100) / 150 of the time
+    finally:
+        h.close()
