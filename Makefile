@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 LFR := $(VENV)/bin/lfr
 STAMP := $(VENV)/.installed-$(shell cat requirements/runtime.lock requirements/dev.lock pyproject.toml | cksum | cut -d' ' -f1)
 
-.PHONY: venv sim test test-fast lint schemas bench soak fuzz image clean
+.PHONY: venv sim test test-stress test-fast lint schemas bench soak fuzz image clean
 
 $(STAMP): requirements/runtime.lock requirements/dev.lock pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -27,6 +27,12 @@ lint: venv
 ## Lint, unit, contract and loopback integration tests, then the compose tests (build the image).
 test: lint
 	$(PY) -m pytest tests -q -p no:cacheprovider
+
+## The compose fault suite with the host oversubscribed (stress-ng, 2 workers per core), then
+## the recorder at full sim rates beside its own hog for 60 s. CI runs it after `make test`.
+test-stress: venv
+	scripts/with-cpu-hog.sh $(PY) -m pytest tests/compose/test_faults.py -q -p no:cacheprovider
+	LFR_STARVED_S=60 $(PY) -m pytest tests/integration/test_recorder_starved.py -q -p no:cacheprovider
 
 test-fast: venv
 	$(PY) -m pytest tests -q -m "not compose" -p no:cacheprovider

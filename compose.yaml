@@ -5,6 +5,8 @@
 # first with scripts/build-image.sh (no registry here: the build arg default cannot be pulled).
 #
 # Profiles: sim, hardware, record, replay. Core services carry no profile.
+# LFR_SIM_SCENARIO names the scenario the three simulators play (config/scenarios/, default
+# sim_default).
 # A new service reuses the shared settings:
 #   myservice:
 #     <<: *lfr-service
@@ -99,7 +101,8 @@ services:
     <<: *lfr-service
     command: ["python", "-m", "services.leader_sensor.sim_device"]
     networks: [leader]
-    environment: {<<: *lfr-env, SIM_LEPTRINO_HOST: 127.0.0.1}
+    environment: {<<: *lfr-env, SIM_LEPTRINO_HOST: 127.0.0.1,
+                  SIM_LEPTRINO_SCENARIO: "scenarios/${LFR_SIM_SCENARIO:-sim_default}.yaml"}
     profiles: [sim]
 
   sim_follower:
@@ -108,7 +111,8 @@ services:
     networks: [follower]
     # Ground truth at 100 Hz: the compose tests time the wheel stops from it.
     environment: {<<: *lfr-env, SIM_FOLLOWER_HOST: 127.0.0.1, SIM_FOLLOWER_TRUTH_HZ: "100",
-                  SIM_FOLLOWER_FIRMWARE: "${LFR_SIM_FIRMWARE:-model}"}
+                  SIM_FOLLOWER_FIRMWARE: "${LFR_SIM_FIRMWARE:-model}",
+                  SIM_FOLLOWER_SCENARIO: "scenarios/${LFR_SIM_SCENARIO:-sim_default}.yaml"}
     profiles: [sim]
 
   leader_sensor:

@@ -1,9 +1,9 @@
-"""Faults under compose (issue 7): the follower stops, stays stopped, and the pipeline resumes.
+"""Faults under compose: the follower stops, stays stopped, and the pipeline resumes.
 
-One sim-profile stack per module runs the looping default scenario
-(config/scenarios/sim_default.yaml: stand, drive, turn, arm work, stand). The test joins the
-bus as a Zenoh client of the router's published loopback port and, case after case, waits
-until sim/truth shows the wheels turning, then injects one fault:
+One sim-profile stack per module runs config/scenarios/sim_circle.yaml (the follower drives
+round a small circle in an empty room, so every case finds the wheels turning). The test
+joins the bus as a Zenoh client of the router's published loopback port and, case after
+case, waits until sim/truth shows the wheels turning, then injects one fault:
 
 * ``kill`` (``docker kill -s KILL``), ``stop`` (``docker stop``: SIGTERM, a clean shutdown)
   and ``pause`` (``docker pause``: frozen, sockets still open) of intention, motion, gateway,
@@ -11,18 +11,20 @@ until sim/truth shows the wheels turning, then injects one fault:
 * ``cut``: the router is disconnected from the leader-side network (compose.yaml ``networks``),
   so no bus message crosses between the leader side (devices, intention, motion) and the
   follower side (gateway, sim_follower). ``docker pause`` is not a network cut
-  (reference/reliability.md §5): established TCP connections stay and only stop carrying data.
+  (docs/reliability.md): established TCP connections stay and only stop carrying data.
 
 Docker's restart policy treats ``kill`` and ``stop`` as manual stops, so every case brings its
 container (or the network) back explicitly, and the next case starts from a running stack.
 
 What each case asserts, all timed on message stamps (every container shares the host clock):
 
-* **stop**: the first still sim/truth sample after the fault comes at most 250 ms (the
-  firmware watchdog, reference/reliability.md R1) plus one observation period after the last
-  valid command the follower received while still moving (its ``last_command_age_s``).
-  A motion-path fault stops the command stream (gateway STOP after 100 ms, or the watchdog);
-  a leader-side fault makes the estimate stale, so motion sends emergency-stop commands.
+* **stop**: the first still sim/truth sample after the fault comes at most 100 ms after the
+  last valid command the follower received while still moving (its ``last_command_age_s``)
+  wherever the gateway lives, and at most the firmware watchdog's 250 ms when the gateway
+  itself is killed, stopped or paused; plus one observation period (sim/truth at 100 Hz).
+  A motion-path fault stops the command stream (gateway STOP after 60 ms of silence, or the
+  watchdog); a leader-side fault makes the estimate stale, so motion sends emergency-stop
+  commands.
 * **stays stopped** until the fault is undone, and the wheels never turn on a command older
   than the watchdog.
 * **no late command reaches the follower**: the gateway forwards a command only while
@@ -459,6 +461,8 @@ RESULTS: list[Figures] = []
 def stack(compose_project: Compose, pytestconfig: pytest.Config) -> Iterator[Compose]:
     """The sim profile, up once for the module; torn down (with its volumes) at the end."""
     started = time.monotonic()
+    # Wheels always turning (config/scenarios/sim_circle.yaml): no case waits for a drive.
+    compose_project.env["LFR_SIM_SCENARIO"] = "sim_circle"
     try:
         compose_project.up(profiles=["sim"], timeout_s=120)
         yield compose_project
@@ -476,6 +480,7 @@ def stack(compose_project: Compose, pytestconfig: pytest.Config) -> Iterator[Com
              + f"\nmodule total: {total:.0f} s (stack up to down)")  # fmt: skip
         compose_project.down()
         compose_project.profiles.clear()
+        compose_project.env.pop("LFR_SIM_SCENARIO", None)
 
 
 @pytest.fixture(scope="module")
