@@ -32,10 +32,12 @@ What each case asserts, all timed on message stamps (every container shares the 
   (follower/link DeviceStatus). Commands held back by a pause or a cut arrive late and must
   show up there, and the follower must not move again before a command stamped after the
   restore exists (a forwarded backlog command would move it earlier).
-* **resumes within 5 s** of the restore: a non-stale estimate stamped after it, a motion
-  command made from such an estimate, the follower receiving commands again with its watchdog
-  clear, and the gateway's link ``ok``. The next case waiting for moving wheels shows the
-  wheels can move again.
+* **resumes within RESUME_S** of the restore (5 s idle, 15 s in ``make test-stress``): a
+  non-stale estimate stamped after it, a motion command made from such an estimate, the
+  follower receiving commands again with its watchdog clear, and the gateway's link ``ok``.
+  The next case waiting for moving wheels shows the wheels can move again. Printed per case
+  beside it: how long the docker CLI took to restore, and when the victim's first message on
+  its own key came (its restart to first message).
 
 Then, with the record profile, a clean ``docker stop`` of the recorder: its MCAP file must be
 complete (``lfr recordings check`` semantics, services/recorder/check.py) and hold every message
@@ -46,6 +48,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
 import re
 import subprocess
 import time
@@ -94,7 +97,10 @@ LINK_STATUS_PERIOD_S = 1.0  # config/gateway.yaml status_period_s
 # the start of the gateway's loop turn that forwards, and the truth sample nearest to it may
 # be 15 ms off; at 50 Hz, with a loaded host bunching commands, up to 5 over both ends.
 ACCOUNT_TOLERANCE = 5
-RESUME_S = 5.0
+# Back within this of the restore: 5 s on an idle host (measured 0.3-2.5 s); `make
+# test-stress` sets 15 s, where a restarted container gets a share of two cores beside four
+# busy hogs and its start-up (docker, Python imports, the zenoh session) runs 5-10x slower.
+RESUME_S = float(os.environ.get("LFR_FAULT_RESUME_S", "5.0"))
 MOVING_MPS = 0.02  # |left| + |right| above this is "turning" (test_sim_pipeline.py)
 LEADER_NETWORK = "leader"
 
