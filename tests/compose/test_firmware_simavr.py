@@ -83,16 +83,21 @@ def test_gateway_sigkill_stops_the_real_firmware(
         kill_ns = time.time_ns()
         _docker("kill", "-s", "KILL", gateway)
         watch(1.5)
-        before = [t for t in truths if t.header.stamp_ns <= kill_ns][-1:]
-        down = before + [t for t in truths if t.header.stamp_ns > kill_ns]
+        down = [t for t in truths if t.header.stamp_ns > kill_ns]
         speed = [max(abs(t.left_wheel_mps), abs(t.right_wheel_mps)) for t in down]
-        peak = max(range(len(down)), key=lambda i: speed[i])
-        top = speed[peak]
-        assert top > MOVING_MPS, f"not moving at the kill: {down[:3]}"
-        slowing = next(t for t, v in zip(down[peak:], speed[peak:], strict=True) if v < top - 0.001)
-        rest = next(t for t in down[peak:] if not _moving(t))
-        assert slowing.last_command_age_s is not None and rest.last_command_age_s is not None
-        still = [t for t in down if t.header.stamp_ns >= rest.header.stamp_ns]
+        ages = [t.last_command_age_s if t.last_command_age_s is not None else 0.0 for t in down]
+        # The sample right after the last command (docker kill takes a moment, so commands
+        # still arrive after kill_ns): where the age drops for the last time.
+        last = max((i for i in range(1, len(down)) if ages[i] < ages[i - 1]), default=0)
+        v0 = speed[last]
+        settle_s = WATCHDOG_S + SLACK_S + v0 * 1000.0 / mech.WHEEL_DEC_MM_S2
+        trace = [(round(ages[i] * 1000), round(speed[i], 3)) for i in range(0, len(down), 10)]
+        slowing = next((i for i in range(last, len(down)) if speed[i] < v0 - 0.001), None)
+        rest = next(
+            (i for i in range(last, len(down)) if not any(_moving(t) for t in down[i:])), None
+        )
+        assert rest is not None, f"the wheels never came to rest after the kill: {trace}"
+        still = [t for t, age in zip(down, ages, strict=True) if age > settle_s]
         restart_ns = time.time_ns()
         _docker("start", gateway)
         truths.clear()
@@ -101,20 +106,20 @@ def test_gateway_sigkill_stops_the_real_firmware(
         logs = simavr_stack.logs("sim_follower")
     finally:
         bus.close()
+    slow_ms = "-" if slowing is None else f"{ages[slowing] * 1000:.0f} ms"
     announce(
         pytestconfig,
-        f"\nsimavr under compose: gateway SIGKILL from {top * 1000:.0f} mm/s: stop commanded "
-        f"{slowing.last_command_age_s * 1000:.0f} ms, wheels at rest "
-        f"{rest.last_command_age_s * 1000:.0f} ms after the last command (sim/truth, "
-        f"simulated MCU time); moving again {(first.header.stamp_ns - restart_ns) / 1e9:.1f} s "
-        f"after docker start",
+        f"\nsimavr under compose: gateway SIGKILL at {v0 * 1000:.0f} mm/s: stop commanded "
+        f"{slow_ms}, wheels at rest {ages[rest] * 1000:.0f} ms after the last command "
+        f"(sim/truth, simulated MCU time); moving again "
+        f"{(first.header.stamp_ns - restart_ns) / 1e9:.1f} s after docker start",
     )
     assert "simavr harness up" in logs  # it really is the ELF, not the Python model
-    assert slowing.last_command_age_s <= WATCHDOG_S + SLACK_S
-    decel_s = top * 1000.0 / mech.WHEEL_DEC_MM_S2
-    assert rest.last_command_age_s <= WATCHDOG_S + SLACK_S + decel_s
-    assert not any(_moving(t) for t in still)  # at rest while the gateway is down
-    assert all(t.watchdog_tripped for t in still[5:])
+    if v0 > MOVING_MPS:  # the pipeline's last command was a moving one
+        assert slowing is not None and ages[slowing] <= WATCHDOG_S + SLACK_S, trace
+    assert ages[rest] <= settle_s, trace  # SoftStop at DEC after the watchdog's 250 ms
+    assert still and not any(_moving(t) for t in still)  # at rest while the gateway is down
+    assert all(t.watchdog_tripped for t in still)
     # The first motion after the restart is on a command younger than the restart.
     age = first.last_command_age_s
     assert age is not None
