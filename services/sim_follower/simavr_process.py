@@ -81,7 +81,10 @@ class Harness:
     def _stderr(self) -> None:
         assert self.proc.stderr is not None
         for line in self.proc.stderr:
-            log.warning("simavr: %s", line.decode("utf-8", "replace").rstrip())
+            text = line.decode("utf-8", "replace").rstrip()
+            # simavr reports the ELF it loaded on stderr too: only its complaints are warnings.
+            bad = any(w in text.lower() for w in ("error", "crash", "overrun", "unknown"))
+            log.log(logging.WARNING if bad else logging.INFO, "simavr: %s", text)
 
     def send(self, data: bytes) -> None:
         """Write records; a dead harness raises HarnessError."""
