@@ -31,18 +31,6 @@ static void obey_stop(cmd_state_t *s, uint8_t kind)
     s->stops++;
 }
 
-static uint8_t stop_kind_of_reason(uint8_t reason)
-{
-    switch (reason) {
-    case PROTO_STOP_REQUESTED:
-    case PROTO_STOP_STREAM_STALE:
-    case PROTO_STOP_SHUTDOWN:
-        return CMD_STOP_SOFT;
-    default: /* emergency, and any unknown reason */
-        return CMD_STOP_HARD;
-    }
-}
-
 static void on_motion(cmd_state_t *s, const proto_frame_t *f, uint32_t now_ms)
 {
     const proto_motion_t *m = &f->u.motion;
@@ -79,7 +67,7 @@ void cmd_on_rx(cmd_state_t *s, uint8_t result, const proto_frame_t *f, uint32_t 
             on_motion(s, f, now_ms);
         else if (f->type == PROTO_TYPE_STOP) {
             count(s, PROTO_OK);
-            obey_stop(s, stop_kind_of_reason(f->u.stop_reason));
+            obey_stop(s, CMD_STOP_HARD); /* every reason: the wheels at rest at once */
         } else
             reject(s, PROTO_UNKNOWN_TYPE); /* not reachable with PROTO_DIR_TO_FOLLOWER */
         return;
@@ -93,14 +81,14 @@ void cmd_on_rx(cmd_state_t *s, uint8_t result, const proto_frame_t *f, uint32_t 
 
 uint8_t cmd_watchdog_tripped(const cmd_state_t *s, uint32_t now_ms)
 {
-    return !s->have_command || (uint32_t)(now_ms - s->last_command_ms) >= CMD_WATCHDOG_MS;
+    return !s->have_command || (uint32_t)(now_ms - s->last_command_ms) >= CMD_WATCHDOG_TRIP_MS;
 }
 
 uint8_t cmd_stop_kind(const cmd_state_t *s, uint32_t now_ms)
 {
     if (s->estop != CMD_STOP_NONE)
         return s->estop;
-    return cmd_watchdog_tripped(s, now_ms) ? CMD_STOP_SOFT : CMD_STOP_NONE;
+    return cmd_watchdog_tripped(s, now_ms) ? CMD_STOP_HARD : CMD_STOP_NONE;
 }
 
 uint16_t cmd_faults(const cmd_state_t *s, uint32_t now_ms)

@@ -10,14 +10,18 @@
 
 #include "protocol.h"
 
+/* The watchdog's promise: every motor at rest within 250 ms of the last accepted command. It
+ * trips 4 ms early: the 1 ms clock's granularity, one main-loop pass (at most 2 ms,
+ * docs/firmware.md) and the HardStop bytes on SPI, so the stop lands before the mark. */
 #define CMD_WATCHDOG_MS 250u
+#define CMD_LOOP_BUDGET_MS 4u
+#define CMD_WATCHDOG_TRIP_MS (CMD_WATCHDOG_MS - CMD_LOOP_BUDGET_MS)
 #define CMD_STALE_WINDOW 32       /* MOTION seq_delta in [-32, 0] from the last accepted: drop */
 #define CMD_NO_COMMAND_SEQ 0xFFFFu /* last command seq before the first accepted command */
 #define CMD_TELEMETRY_PERIOD_MS 20u /* 50 Hz */
 
 /* How the axes must be stopped right now (ordered: a harder stop wins). */
 #define CMD_STOP_NONE 0
-#define CMD_STOP_SOFT 1 /* L6470 SoftStop: decelerate at DEC (the axis's maximum) */
 #define CMD_STOP_HARD 2 /* L6470 HardStop: immediate, bridges hold */
 
 /* Counters beyond the codec's reasons. */
@@ -46,10 +50,10 @@ void cmd_init(cmd_state_t *s, uint16_t reset_cause, uint32_t now_ms);
 /* One receiver result (proto_rx_byte's value other than PROTO_RX_NONE) with its frame. */
 void cmd_on_rx(cmd_state_t *s, uint8_t result, const proto_frame_t *f, uint32_t now_ms);
 
-/* Watchdog: no accepted MOTION_COMMAND for CMD_WATCHDOG_MS, or none since boot. */
+/* Watchdog: no accepted MOTION_COMMAND for CMD_WATCHDOG_TRIP_MS, or none since boot. */
 uint8_t cmd_watchdog_tripped(const cmd_state_t *s, uint32_t now_ms);
 
-/* The stop in force now (CMD_STOP_*): the obeyed STOP/flag, else the watchdog's SoftStop. */
+/* The stop in force now (CMD_STOP_*): the obeyed STOP/flag, else the watchdog's HardStop. */
 uint8_t cmd_stop_kind(const cmd_state_t *s, uint32_t now_ms);
 
 /* The protocol-level fault bits (watchdog, e-stop, rx rejected, latched); the caller ORs in

@@ -94,7 +94,7 @@ uint16_t ctl_plan(ctl_state_t *c, const cmd_state_t *s, const ctl_inputs_t *in, 
     c->limit_bits = 0;
     if (kind != CMD_STOP_NONE) {
         for (i = 0; i < BOARD_MOTOR_COUNT; i++)
-            c->want[i] = stop(kind == CMD_STOP_HARD ? CTL_HARD_STOP : CTL_SOFT_STOP);
+            c->want[i] = stop(CTL_HARD_STOP); /* watchdog, STOP, e-stop: at rest at once */
         c->outrigger_running = 0;
         c->outrigger_cmd = PROTO_OUTRIGGER_HOLD; /* a stop also ends an outrigger run */
     } else {

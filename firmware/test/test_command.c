@@ -37,7 +37,7 @@ static void test_boot_state(void)
     proto_telemetry_t t;
     cmd_init(&s, 0, 1000);
     CHECK(cmd_watchdog_tripped(&s, 1000));
-    CHECK_EQ(cmd_stop_kind(&s, 1000), CMD_STOP_SOFT);
+    CHECK_EQ(cmd_stop_kind(&s, 1000), CMD_STOP_HARD);
     CHECK_EQ(s.last_command_seq, 0xFFFF);
     cmd_fill_telemetry(&s, 1500, 0, &t);
     CHECK_EQ(t.faults, PROTO_FAULT_WATCHDOG_TRIPPED);
@@ -51,9 +51,9 @@ static void test_watchdog_times(void)
     cmd_init(&s, 0, 0);
     rx(&s, motion(7, 100.0f, 0), 1000);
     CHECK(!cmd_watchdog_tripped(&s, 1000));
-    CHECK(!cmd_watchdog_tripped(&s, 1249));
-    CHECK(cmd_watchdog_tripped(&s, 1250)); /* exactly 250 ms after arrival */
-    CHECK_EQ(cmd_stop_kind(&s, 1250), CMD_STOP_SOFT);
+    CHECK(!cmd_watchdog_tripped(&s, 1245));
+    CHECK(cmd_watchdog_tripped(&s, 1246)); /* the loop budget before the 250 ms mark */
+    CHECK_EQ(cmd_stop_kind(&s, 1246), CMD_STOP_HARD);
     CHECK(cmd_faults(&s, 1250) & PROTO_FAULT_WATCHDOG_TRIPPED);
     rx(&s, motion(8, 100.0f, 0), 1300); /* the next accepted command clears it */
     CHECK(!cmd_watchdog_tripped(&s, 1300));
@@ -61,7 +61,7 @@ static void test_watchdog_times(void)
     /* the 1 ms clock wraps after 49.7 days: the watchdog does not care */
     rx(&s, motion(9, 100.0f, 0), 0xFFFFFFF0u);
     CHECK(!cmd_watchdog_tripped(&s, 0x00000010u)); /* 32 ms later, across the wrap */
-    CHECK(cmd_watchdog_tripped(&s, 0xFFFFFFF0u + 250u));
+    CHECK(cmd_watchdog_tripped(&s, 0xFFFFFFF0u + CMD_WATCHDOG_TRIP_MS));
 }
 
 static void test_stop_does_not_rearm(void)
@@ -71,7 +71,7 @@ static void test_stop_does_not_rearm(void)
     cmd_init(&s, 0, 0);
     rx(&s, motion(1, 100.0f, 0), 0);
     rx(&s, stop_frame(2, PROTO_STOP_STREAM_STALE), 100);
-    CHECK_EQ(cmd_stop_kind(&s, 100), CMD_STOP_SOFT);
+    CHECK_EQ(cmd_stop_kind(&s, 100), CMD_STOP_HARD);
     CHECK(cmd_faults(&s, 100) & PROTO_FAULT_EMERGENCY_STOP);
     CHECK(cmd_watchdog_tripped(&s, 250)); /* STOP at 100 did not re-arm */
     CHECK_EQ(s.last_command_seq, 1);
@@ -123,8 +123,8 @@ static void test_ordering_window(void)
     rx(&s, motion(65535, 50.0f, PROTO_FLAG_EMERGENCY_STOP), 330); /* stale, but a stop */
     CHECK_EQ(cmd_stop_kind(&s, 330), CMD_STOP_HARD);
     CHECK_EQ(s.last_command_seq, 0);
-    CHECK(!cmd_watchdog_tripped(&s, 310 + 249));
-    CHECK(cmd_watchdog_tripped(&s, 310 + 250));
+    CHECK(!cmd_watchdog_tripped(&s, 310 + CMD_WATCHDOG_TRIP_MS - 1));
+    CHECK(cmd_watchdog_tripped(&s, 310 + CMD_WATCHDOG_TRIP_MS));
 }
 
 static void test_latches_and_clear_faults(void)

@@ -89,10 +89,10 @@ static void test_plans(void)
     ctl_plan(&c, &s, &in, 20);
     for (i = 0; i < BOARD_MOTOR_COUNT; i++)
         CHECK(!ctl_needs_send(&c, i)); /* same plan: no SPI traffic */
-    /* watchdog at 250 ms: SoftStop everywhere */
-    ctl_plan(&c, &s, &in, 250);
+    /* watchdog at 246 ms (the 250 ms mark less the loop budget): HardStop everywhere */
+    ctl_plan(&c, &s, &in, 246);
     for (i = 0; i < BOARD_MOTOR_COUNT; i++)
-        CHECK_EQ(c.want[i].kind, CTL_SOFT_STOP);
+        CHECK_EQ(c.want[i].kind, CTL_HARD_STOP);
     CHECK(ctl_needs_send(&c, BOARD_MOTOR_LEFT_WHEEL));
     /* a latched wheel fault puts both wheels in HiZ even while commanded */
     s = commanded(250.0f, 250.0f, 0.0f, 0.0f, 0);

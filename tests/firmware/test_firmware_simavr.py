@@ -123,21 +123,22 @@ def test_commands_set_wheel_speeds_and_the_watchdog_stops_them(rig: Rig) -> None
     rig.send(p.MotionFrame(200.0, -200.0, 0.0, 0.0))
     rig.settle(0.4)  # then silence
     arrival = next(s.cycle for s in rig.p.statuses if s.rx_fed >= fed + 25) / FREQ
-    cruising = 200.0 * WHEEL_STEPS_PER_MM - 1.0
-    slowing = [s for s in rig.p.statuses if abs(s.drivers[0].speed_steps_s) < cruising]
-    stop = next(s.cycle for s in slowing if s.cycle / FREQ > arrival) / FREQ
-    assert 0.248 <= stop - arrival <= 0.257  # 250 ms, 1 ms clock, one loop pass, 1 ms reports
-    assert rig.drivers()[0].speed_steps_s == 0.0  # SoftStop ramps down and holds
+    at_rest = [s for s in rig.p.statuses
+               if s.cycle / FREQ > arrival and all(d.speed_steps_s == 0.0 for d in s.drivers)]  # fmt: skip
+    rest_s = at_rest[0].cycle / FREQ - arrival
+    print(f"\nwatchdog: every motor at rest {rest_s * 1e3:.1f} ms (simulated) after the last command")
+    # Trips 246 ms after the command on the 1 ms clock (4 ms early: clock, one loop pass,
+    # SPI), HardStop at once; the harness reports the drivers every 1 ms.
+    assert 0.244 <= rest_s <= 0.250
     assert rig.telemetry()[-1].faults & p.Fault.WATCHDOG_TRIPPED
 
 
-def test_stop_frame_decelerates_and_emergency_flag_stops_at_once(rig: Rig) -> None:
+def test_stop_frame_and_emergency_flag_stop_at_once(rig: Rig) -> None:
     v = 300.0 * WHEEL_STEPS_PER_MM
     rig.drive(0.6, p.MotionFrame(300.0, 300.0, 0.0, 0.0))
     rig.send(p.StopFrame(p.StopReason.STREAM_STALE))
-    rig.settle(0.05)
-    soft = rig.drivers()[0].speed_steps_s
-    assert 0.0 < soft < v  # SoftStop: decelerating on DEC, not stopped dead
+    rig.settle(0.01)
+    assert rig.drivers()[0].speed_steps_s == 0.0  # HardStop, whatever the reason
     rig.settle(0.05)
     assert rig.telemetry()[-1].faults & p.Fault.EMERGENCY_STOP
     rig.drive(0.6, p.MotionFrame(300.0, 300.0, 0.0, 0.0))  # a command ends the stop
