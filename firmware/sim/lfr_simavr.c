@@ -128,6 +128,11 @@ static uint8_t tx_buf[TX_CAP];
 static size_t tx_len;
 static avr_irq_t *uart_in;
 
+static avr_cycle_count_t last_feed_cycle; /* when the last host byte entered the UART */
+
+/* One byte per XON: simavr raises XON when its RX FIFO runs empty, so each byte enters the
+ * UART one byte time before the firmware can read it, as off a wire (a 64-byte burst would
+ * be delivered at the same pace, but "entered" would then say little about "arrived"). */
 static void feed_uart(void)
 {
     if (!(avr->data[REG_UCSR0B] & (1 << RXEN0_BIT))) {
@@ -136,11 +141,13 @@ static void feed_uart(void)
         host_len = 0;
         return;
     }
-    while (uart_xon && host_len) {
+    if (uart_xon && host_len) {
         uint8_t b = host_q[host_head];
         host_head = (host_head + 1) % HOST_QUEUE_CAP;
         host_len--;
         rx_fed++;
+        last_feed_cycle = avr->cycle;
+        uart_xon = 0;
         avr_raise_irq(uart_in, b);
     }
 }
@@ -164,6 +171,32 @@ static void uart_xoff_hook(avr_irq_t *irq, uint32_t value, void *param)
 {
     (void)irq; (void)value; (void)param;
     uart_xon = 0;
+}
+
+/* simavr 1.6 computes the UART's byte time only when UBRR is written, with U2X as it is at
+ * that moment, and always counts a parity bit. A firmware that writes UBRR before setting
+ * U2X (ours does, as the datasheet's example order allows) then runs its link at half speed
+ * with 11-bit bytes. This hook, chained after the UART's own on UBRR0L/H, UCSR0A and
+ * UCSR0C, recomputes it the datasheet's way: (UBRR + 1) * 16 / (U2X ? 2 : 1) cycles per bit,
+ * start + data + parity-if-enabled + stop bits per byte. */
+#define REG_UCSR0A 0xC0
+#define REG_UCSR0C 0xC2
+#define REG_UBRR0L 0xC4
+#define REG_UBRR0H 0xC5
+static avr_uart_t *uart0;
+
+static void uart_timing_hook(avr_t *a, avr_io_addr_t addr, uint8_t v, void *param)
+{
+    if (param) /* nobody else handles this register: store it as the core would have */
+        a->data[addr] = v;
+    if (!uart0)
+        return;
+    uint32_t ubrr = a->data[REG_UBRR0L] | ((a->data[REG_UBRR0H] & 0x0F) << 8);
+    uint32_t per_bit = (ubrr + 1) * ((a->data[REG_UCSR0A] & 0x02) ? 8 : 16); /* U2X0 */
+    uint8_t c = a->data[REG_UCSR0C];
+    static const int data_bits[4] = {5, 6, 7, 8};
+    int bits = 1 + data_bits[(c >> 1) & 3] + (((c >> 4) & 3) ? 1 : 0) + ((c & 0x08) ? 2 : 1);
+    uart0->cycles_per_byte = per_bit * (uint32_t)bits;
 }
 
 /* ---- L6470 ------------------------------------------------------------------------------ */
@@ -808,7 +841,7 @@ static uint64_t wdr_last;
 
 static void write_status(void)
 {
-    uint8_t b[112];
+    uint8_t b[120];
     memset(b, 0, sizeof b);
     put_u64(b, avr->cycle);
     put_u32(b + 8, rx_fed);
@@ -838,6 +871,7 @@ static void write_status(void)
     uint8_t ddra = avr->data[REG_DDRA];
     p[1] = (uint8_t)((avr->data[REG_PORTA] | ~ddra) & 0x0F);
     p[2] = cs_prev & 0x1F;
+    put_u64(p + 4, last_feed_cycle);
     out_record(OUT_STATUS, b, sizeof b);
 }
 
@@ -918,6 +952,16 @@ int main(int argc, char **argv)
     avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &flags);
     flags &= ~(AVR_UART_FLAG_STDIO | AVR_UART_FLAG_POLL_SLEEP); /* no console, no usleep */
     avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
+    for (avr_io_t *io = avr->io_port; io; io = io->next)
+        if (io->kind && !strcmp(io->kind, "uart") && ((avr_uart_t *)io)->name == '0')
+            uart0 = (avr_uart_t *)io;
+    if (uart0) {
+        static const avr_io_addr_t regs[4] = {REG_UBRR0L, REG_UBRR0H, REG_UCSR0A, REG_UCSR0C};
+        for (int i = 0; i < 4; i++) {
+            int alone = avr->io[AVR_DATA_TO_IO(regs[i])].w.c == NULL;
+            avr_register_io_write(avr, regs[i], uart_timing_hook, alone ? (void *)1 : NULL);
+        }
+    }
     uart_in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
                             uart_out_hook, NULL);

@@ -35,7 +35,7 @@ _HEAD = struct.Struct("<BH")
 _STATUS_HEAD = struct.Struct("<QIIIHHII")
 _DRIVER = struct.Struct("<fiHH")
 _TOF = struct.Struct("<BBH")
-_STATUS_LEN = _STATUS_HEAD.size + N_DRIVERS * _DRIVER.size + N_TOF * _TOF.size + 4
+_STATUS_LEN = _STATUS_HEAD.size + N_DRIVERS * _DRIVER.size + N_TOF * _TOF.size + 4 + 8
 
 
 class LinkError(ValueError):
@@ -101,6 +101,7 @@ class Status:
     pink: int  # PK1..0 as the MCU reads them (0 = switch closed)
     xshut: int  # PA3..0 levels
     cs: int  # PL4..0 levels
+    last_feed_cycle: int  # when the last host byte entered the UART (read one byte time on)
 
 
 Record = Hello | UartOut | Status | Event
@@ -166,9 +167,10 @@ def _status(p: bytes) -> Status:
         tofs.append(Tof(addr, bool(st & 1), bool(st & 2), bool(st & 4), bool(st & 8), samples))
         off += _TOF.size
     pink, xshut, cs, _pad = p[off : off + 4]
+    last_feed = int.from_bytes(p[off + 4 : off + 12], "little")
     return Status(
         cycle, fed, dropped, tx, boots, bool(flags & 1), bool(flags & 2), wdr_n, wdr_gap,
-        tuple(drivers), tuple(tofs), pink, xshut, cs,
+        tuple(drivers), tuple(tofs), pink, xshut, cs, last_feed,
     )  # fmt: skip
 
 

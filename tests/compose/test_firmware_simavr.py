@@ -6,9 +6,8 @@ stage. The test waits until sim/truth shows the wheels turning on the pipeline's
 SIGKILLs the gateway (no STOP frame: only the firmware's watchdog can stop the wheels), and
 judges from sim/truth, whose command ages run on the simulated MCU's clock:
 
-* the stop is commanded within 250 ms + 20 ms (sim/truth and bridge steps) of the last
-  command, and the wheels are at rest after that within their deceleration (the firmware's
-  watchdog stop is a SoftStop at DEC, docs/protocol.md §5.3);
+* the wheels are at rest within 250 ms + 20 ms (sim/truth and bridge steps) of the last
+  command;
 * they stay at rest while the gateway is down, although motion keeps publishing;
 * once the gateway is back, they move only on commands forwarded after the restart: the ones
   made while it was down are late and never reach the firmware.
@@ -26,7 +25,6 @@ from schemas.messages import SimTruth
 from schemas.topics import SIM_TRUTH
 from services.common.bus import Bus
 from services.common.settings import ZenohSettings
-from services.sim_follower import mechanics as mech
 from tests.compose.conftest import Compose, announce
 
 ROBOT = "r1"
@@ -90,7 +88,7 @@ def test_gateway_sigkill_stops_the_real_firmware(
         # still arrive after kill_ns): where the age drops for the last time.
         last = max((i for i in range(1, len(down)) if ages[i] < ages[i - 1]), default=0)
         v0 = speed[last]
-        settle_s = WATCHDOG_S + SLACK_S + v0 * 1000.0 / mech.WHEEL_DEC_MM_S2
+        settle_s = WATCHDOG_S + SLACK_S
         trace = [(round(ages[i] * 1000), round(speed[i], 3)) for i in range(0, len(down), 10)]
         slowing = next((i for i in range(last, len(down)) if speed[i] < v0 - 0.001), None)
         rest = next(
@@ -117,7 +115,7 @@ def test_gateway_sigkill_stops_the_real_firmware(
     assert "simavr harness up" in logs  # it really is the ELF, not the Python model
     if v0 > MOVING_MPS:  # the pipeline's last command was a moving one
         assert slowing is not None and ages[slowing] <= WATCHDOG_S + SLACK_S, trace
-    assert ages[rest] <= settle_s, trace  # SoftStop at DEC after the watchdog's 250 ms
+    assert ages[rest] <= settle_s, trace
     assert still and not any(_moving(t) for t in still)  # at rest while the gateway is down
     assert all(t.watchdog_tripped for t in still)
     # The first motion after the restart is on a command younger than the restart.

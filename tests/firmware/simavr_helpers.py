@@ -83,4 +83,4 @@ class Pump:
         return self.statuses[-1]
 
     def sim_s(self) -> float:
-        return self.last.cycle / FREQ
+        return self.last.cycle / FREQ if self.statuses else 0.0

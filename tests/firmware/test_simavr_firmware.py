@@ -25,7 +25,7 @@ from tests.firmware.simavr_helpers import FREQ, HARNESS, Pump, build_firmware, b
 VECTORS = json.loads((Path(__file__).resolve().parents[2] / "firmware/vectors.json").read_text())
 FRAMES = {f["name"]: f for f in VECTORS["frames"]}
 WATCHDOG_S = 0.25
-BYTE_S = 10 / 117_647  # 8N1 at the Mega's actual 117647 bd (U2X, UBRR 16)
+BYTE_S = 10 / 117_647  # 8N1 at the Mega's actual 117647 bd (U2X, UBRR 16): 85 us
 
 
 @pytest.fixture(scope="module")
@@ -187,12 +187,10 @@ def watchdog_run(mcu: Mcu, mm_s: float = 250.0) -> WatchdogRun:
     mcu.until(lambda: mcu.drained())
     mcu.settle(0.7)
     sts = mcu.pump.statuses
-    # rx_fed counts bytes entering the UART's 64-byte FIFO, which the MCU then reads at the
-    # baud rate: the last command is complete between the first report that counts its last
-    # byte, less one report, and that plus 64 byte times. Take the earliest bound, so the
-    # figures can only overstate.
+    # The harness feeds one byte per XON (the RX FIFO empty), so the last byte is complete
+    # one byte time after it entered the UART: the last command's arrival, to 100 us.
     fed = next(s for s in sts if s.rx_fed >= mcu.sent)
-    t_cmd = fed.cycle / FREQ - 0.001
+    t_cmd = fed.last_feed_cycle / FREQ + BYTE_S
     after = [s for s in sts if s.cycle / FREQ > t_cmd]
     top = max(wheel_mm_s(s)[0] for s in sts)
     slowing = next(s for s in after if wheel_mm_s(s)[0] < top - 1.0)
@@ -201,29 +199,17 @@ def watchdog_run(mcu: Mcu, mm_s: float = 250.0) -> WatchdogRun:
     print(
         f"\nwatchdog (simulated time, from {top:.0f} mm/s): last command -> stop commanded "
         f"{run.stop_s * 1000:.1f} ms, -> wheels at rest {run.rest_s * 1000:.1f} ms "
-        f"(FIFO uncertainty {64 * BYTE_S * 1000:.1f} ms, figures overstate)"
+        "(1 ms reports: the figures overstate by up to 1 ms)"
     )
     assert mcu.telemetry()[-1].faults & pr.Fault.WATCHDOG_TRIPPED
     return run
 
 
-def test_watchdog_stops_the_motors_250_ms_after_the_last_command(mcu: Mcu) -> None:
+def test_watchdog_stops_the_motors_within_250_ms_of_the_last_command(mcu: Mcu) -> None:
     run = watchdog_run(mcu)
     assert run.top_mm_s == pytest.approx(250.0, abs=0.5)  # it did drive
-    # 250 ms, +1 ms clock, +1 loop pass, +1 ms report, and the FIFO bound taken early.
-    assert WATCHDOG_S - 0.002 <= run.stop_s <= WATCHDOG_S + 64 * BYTE_S + 0.004
-    # docs/protocol.md §5.3: the watchdog stop is a SoftStop at each axis's DEC.
-    decel_s = run.top_mm_s / mech.WHEEL_DEC_MM_S2
-    assert run.rest_s <= run.stop_s + decel_s + 0.005
-
-
-@pytest.mark.xfail(
-    reason="the firmware's watchdog stop is a SoftStop at the 250 ms mark (docs/protocol.md "
-    "§5.3), so the wheels are at rest 250 ms + speed/DEC after the last command",
-    strict=False,
-)
-def test_wheels_at_rest_within_250_ms_of_the_last_command(mcu: Mcu) -> None:
-    assert watchdog_run(mcu).rest_s <= WATCHDOG_S
+    assert run.rest_s <= WATCHDOG_S
+    assert run.stop_s >= WATCHDOG_S - 0.02  # it is the watchdog, not an early stop
 
 
 def _corrupt(frame: bytes, rng: random.Random) -> bytes:

@@ -28,7 +28,6 @@ from services.common.bus import Bus
 from services.common.clock import now_ns
 from services.common.settings import ZenohSettings
 from services.scenario import load_scenario
-from services.sim_follower import mechanics as mech
 from services.sim_follower import simavr_link as link
 from services.sim_follower.service import Link, SimFollowerSettings, serve
 from services.sim_follower.simavr_body import SimavrBody
@@ -164,10 +163,7 @@ def test_gateway_drives_the_real_firmware_and_sigkill_stops_the_wheels(
         f"slowing {slowing.last_command_age_s * 1000:.0f} ms and at rest "
         f"{rest.last_command_age_s * 1000:.0f} ms after the last command reached the MCU"
     )
-    # The watchdog's stop is a SoftStop at the wheels' DEC (docs/protocol.md §5.3).
-    assert slowing.last_command_age_s <= WATCHDOG_S + SLACK_S
-    decel_s = top * 1000.0 / mech.WHEEL_DEC_MM_S2
-    assert rest.last_command_age_s <= WATCHDOG_S + SLACK_S + decel_s
+    assert rest.last_command_age_s <= WATCHDOG_S + SLACK_S
     assert after[-1].watchdog_tripped
     assert after[-1].left_wheel_mps == 0.0
 

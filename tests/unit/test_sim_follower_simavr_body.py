@@ -21,7 +21,7 @@ FREQ = 16_000_000
 def status(cycle: int, mm_s: tuple[float, ...], fed: int = 0) -> link.Status:
     drivers = tuple(link.Driver(mech.STEPS_PER_MM[i] * v, 0, 0x7E03, 0) for i, v in enumerate(mm_s))
     tofs = tuple(link.Tof(0x30 + i, True, True, True, False, 0) for i in range(4))
-    return link.Status(cycle, fed, 0, 0, 1, True, False, 0, 0, drivers, tofs, 3, 15, 31)
+    return link.Status(cycle, fed, 0, 0, 1, True, False, 0, 0, drivers, tofs, 3, 15, 31, 0)
 
 
 def body() -> SimavrBody:

@@ -16,7 +16,7 @@ def _status(speeds: tuple[float, ...], cycle: int = 16_000) -> bytes:
     head = struct.pack("<QIIIHHII", cycle, 10, 1, 44, 1, 1, 7, 1234)
     drivers = b"".join(struct.pack("<fiHH", v, 128, 0x7E03, 0) for v in speeds)
     tofs = b"".join(struct.pack("<BBH", 0x30 + i, 0x0F, 3) for i in range(4))
-    payload = head + drivers + tofs + bytes([3, 15, 31, 0])
+    payload = head + drivers + tofs + bytes([3, 15, 31, 0]) + (99).to_bytes(8, "little")
     return struct.pack("<BH", ord("S"), len(payload)) + payload
 
 
@@ -36,7 +36,7 @@ def test_decoder_splits_records_across_feeds_and_counts_bad_ones() -> None:
     assert st.cycle == 16_000 and st.rx_fed == 10 and st.boots == 1 and st.xon
     assert [d.speed_steps_s for d in st.drivers] == [1.0, 2.0, 3.0, 4.0, 5.0]
     assert [t.addr for t in st.tofs] == [0x30, 0x31, 0x32, 0x33]
-    assert st.tofs[0].ready and st.pink == 3 and st.cs == 31
+    assert st.tofs[0].ready and st.pink == 3 and st.cs == 31 and st.last_feed_cycle == 99
     assert dec.errors == 1
 
 
