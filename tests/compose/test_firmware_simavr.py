@@ -115,8 +115,11 @@ def test_gateway_sigkill_stops_the_real_firmware(
     assert "simavr harness up" in logs  # it really is the ELF, not the Python model
     if v0 > MOVING_MPS:  # the pipeline's last command was a moving one
         assert slowing is not None and ages[slowing] <= WATCHDOG_S + SLACK_S, trace
-    assert ages[rest] <= settle_s, trace
-    assert still and not any(_moving(t) for t in still)  # at rest while the gateway is down
+    # At rest within 250 + 20 ms: no sample shows the wheels turning on an older command (a
+    # sample is the state at its own cycle, so the first still one may come a step later).
+    moving_ages = [ages[i] for i in range(last, len(down)) if _moving(down[i])]
+    assert not moving_ages or max(moving_ages) <= settle_s, trace
+    assert still and not any(_moving(t) for t in still)  # and stay at rest while it is down
     assert all(t.watchdog_tripped for t in still)
     # The first motion after the restart is on a command younger than the restart.
     age = first.last_command_age_s

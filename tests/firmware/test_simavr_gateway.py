@@ -163,7 +163,10 @@ def test_gateway_drives_the_real_firmware_and_sigkill_stops_the_wheels(
         f"slowing {slowing.last_command_age_s * 1000:.0f} ms and at rest "
         f"{rest.last_command_age_s * 1000:.0f} ms after the last command reached the MCU"
     )
-    assert rest.last_command_age_s <= WATCHDOG_S + SLACK_S
+    # No sample shows the wheels turning on a command older than 250 + 20 ms.
+    turning = [t.last_command_age_s for t in after if t.left_wheel_mps != 0.0]
+    assert max(a for a in turning if a is not None) <= WATCHDOG_S + SLACK_S
+    assert rest.last_command_age_s <= WATCHDOG_S + 2 * SLACK_S  # the first still sample
     assert after[-1].watchdog_tripped
     assert after[-1].left_wheel_mps == 0.0
 
