@@ -133,12 +133,14 @@ class Link:
         log.info("host connected from %s:%s (connection %d)", *peer[:2], self.connections)
         return True
 
-    def read(self) -> bytes:
-        """Everything the client sent since the last read; a closed client is dropped."""
+    def read(self, max_bytes: int | None = None) -> bytes:
+        """What the client sent since the last read (at most ``max_bytes``: a host flooding
+        the port must not hold the loop in this read); a closed client is dropped."""
         if self.client is None:
             return b""
         chunks = []
-        while True:
+        total = 0
+        while max_bytes is None or total < max_bytes:
             try:
                 data = self.client.recv(4096)
             except BlockingIOError:
@@ -150,6 +152,7 @@ class Link:
                 self.drop()
                 break
             chunks.append(data)
+            total += len(data)
         return b"".join(chunks)
 
     def write(self, data: bytes) -> None:

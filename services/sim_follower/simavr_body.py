@@ -224,6 +224,11 @@ class LinkMonitor:
             start = end
         self._sent += len(data)
 
+    def backlog(self, status: link.Status | None) -> int:
+        """Host bytes handed to the harness that the MCU's UART has not taken yet."""
+        consumed = 0 if status is None else status.rx_fed + status.rx_dropped
+        return max(0, self._sent - consumed)
+
     def on_status(self, status: link.Status) -> None:
         consumed = status.rx_fed + status.rx_dropped
         while self._pending and self._pending[0] <= consumed:

@@ -30,6 +30,10 @@ from services.sim_follower.simavr_process import (
 from services.sim_follower.world import clearance, discs_at
 
 log = logging.getLogger("lfr.sim_follower.simavr")
+# Host bytes waiting for the MCU's UART, at most (about 1.4 s of the line): a USB-serial
+# bridge's buffers. More would block the bridge loop on the harness's pipe.
+MAX_BACKLOG = 16_384
+MAX_READ = 65_536  # host bytes taken per step: the rest of a flood waits in TCP
 
 
 def truth_message(
@@ -89,6 +93,8 @@ class Bridge:
         self.boot_hold_us = boot_hold_us
         self.switches: tuple[bool, bool] | None = None
         self.events = 0
+        self.status: link.Status | None = None
+        self.host_dropped = 0  # host bytes beyond MAX_BACKLOG, lost
         self._pace_mark: tuple[int, int] | None = None  # (cycle, mono ns)
 
     def _pace(self, cycle: int, mono_ns: int) -> None:
@@ -110,6 +116,11 @@ class Bridge:
 
     def step(self, rx: bytes, mono_ns: int) -> bytes:
         """Host bytes in; MCU bytes out. Raises HarnessError if the harness died."""
+        if rx and self.monitor.backlog(self.status) + len(rx) > MAX_BACKLOG:
+            # A host writing faster than 115200 bd can carry (TCP has no baud rate): beyond
+            # what a USB-serial bridge buffers, bytes are lost, as they would be on the board.
+            self.host_dropped += len(rx)
+            rx = b""
         if rx:
             self.monitor.from_host(rx, mono_ns)
             self.harness.send(link.uart(rx))
@@ -118,6 +129,7 @@ class Bridge:
             if isinstance(rec, link.UartOut):
                 out += rec.data
             elif isinstance(rec, link.Status):
+                self.status = rec
                 self.body.on_status(rec, mono_ns)
                 self.monitor.on_status(rec)
                 self._pace(rec.cycle, mono_ns)
@@ -156,7 +168,7 @@ def run(
         if tcp.accept():
             bridge.connected()
         try:
-            tcp.write(bridge.step(tcp.read(), mono))
+            tcp.write(bridge.step(tcp.read(MAX_READ), mono))
         except HarnessError as exc:
             raise DeviceUnavailable(f"simavr harness died: {exc}") from exc
         if ticks % truth_every == 0:

@@ -67,3 +67,11 @@ def test_command_age_counts_from_the_report_that_fed_its_last_byte() -> None:
                                            pr.OutriggerState.RETRACTED,
                                            pr.Fault.WATCHDOG_TRIPPED, 5, 1), 3))  # fmt: skip
     assert m.faults == pr.Fault.WATCHDOG_TRIPPED and m.telemetry == 1
+
+
+def test_backlog_counts_bytes_the_uart_has_not_taken() -> None:
+    m = LinkMonitor()
+    m.from_host(bytes(100), now_ns=0)
+    assert m.backlog(None) == 100
+    assert m.backlog(status(1, (0,) * 5, fed=60)) == 40
+    assert m.backlog(status(2, (0,) * 5, fed=100)) == 0
