@@ -119,6 +119,11 @@ class Bridge:
         if rx and self.monitor.backlog(self.status) + len(rx) > MAX_BACKLOG:
             # A host writing faster than 115200 bd can carry (TCP has no baud rate): beyond
             # what a USB-serial bridge buffers, bytes are lost, as they would be on the board.
+            if self.host_dropped // 1_000_000 != (self.host_dropped + len(rx)) // 1_000_000 or (
+                self.host_dropped == 0
+            ):
+                log.warning("host writes faster than the line: %d bytes dropped so far",
+                            self.host_dropped + len(rx))  # fmt: skip
             self.host_dropped += len(rx)
             rx = b""
         if rx:
