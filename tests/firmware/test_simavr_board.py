@@ -137,9 +137,10 @@ def test_vl53l0x_xshut_address_change_and_continuous_ranging(probe: Pump) -> Non
     assert [t.addr for t in probe.last.tofs] == [0x30, 0x31, 0x32, 0x33]
     assert req(probe, "R", [0x29, 0xC0, 1])[0] == 1
     probe.h.send(link.ranges([(350, 0), (8190, 2), (1200, 0), (40, 3)]))
+    assert req(probe, "R", [0x30, 0x13, 1]) == b"\x00\x00"  # not ranging: no sample
+    assert probe.last.tofs[0].samples == 0 and not probe.last.tofs[0].continuous
     for i in range(4):
         assert req(probe, "W", [0x30 + i, 0x00, 0x02]) == b"\x00"  # continuous
-    assert req(probe, "R", [0x30, 0x13, 1]) == b"\x00\x00"  # no sample yet
     settle(probe, 0.04)
     got = [req(probe, "R", [0x30 + i, 0x13, 13]) for i in range(4)]
     assert all(g[1] & 0x07 for g in got)  # sample ready
