@@ -123,10 +123,12 @@ def test_commands_set_wheel_speeds_and_the_watchdog_stops_them(rig: Rig) -> None
     rig.send(p.MotionFrame(200.0, -200.0, 0.0, 0.0))
     rig.settle(0.4)  # then silence
     arrival = next(s.cycle for s in rig.p.statuses if s.rx_fed >= fed + 25) / FREQ
-    at_rest = [s for s in rig.p.statuses
-               if s.cycle / FREQ > arrival and all(d.speed_steps_s == 0.0 for d in s.drivers)]  # fmt: skip
+    at_rest = [
+        s for s in rig.p.statuses
+        if s.cycle / FREQ > arrival and all(d.speed_steps_s == 0.0 for d in s.drivers)
+    ]  # fmt: skip
     rest_s = at_rest[0].cycle / FREQ - arrival
-    print(f"\nwatchdog: every motor at rest {rest_s * 1e3:.1f} ms (simulated) after the last command")
+    print(f"\nwatchdog: every motor at rest {rest_s * 1e3:.1f} ms (simulated) after the command")
     # Trips 246 ms after the command on the 1 ms clock (4 ms early: clock, one loop pass,
     # SPI), HardStop at once; the harness reports the drivers every 1 ms.
     assert 0.244 <= rest_s <= 0.250
