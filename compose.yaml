@@ -38,12 +38,10 @@ x-lfr-service: &lfr-service
   environment: *lfr-env
   # Healthy while the process is up and connected to the router: the runner touches
   # $LFR_HEALTH_FILE every 2 s while it is (services/common/runner.py).
+  # A shell test, not a Python one: a check runs in every container every 5 s, and a Python
+  # start costs ~50 ms of CPU each time, which a starved host feels.
   healthcheck:
-    test:
-      - CMD
-      - python
-      - -c
-      - import os, sys, time; sys.exit(time.time() - os.path.getmtime("/tmp/lfr.health") > 6)
+    test: ["CMD-SHELL", "[ $$(( $$(date +%s) - $$(stat -c %Y /tmp/lfr.health) )) -le 6 ]"]
     interval: 5s
     timeout: 3s
     retries: 3
@@ -70,11 +68,7 @@ services:
     healthcheck:
       # The port opens only once zenoh is listening; intervals set explicitly because the
       # defaults (30 s) would stall every dependent service's start-up.
-      test:
-        - CMD
-        - python
-        - -c
-        - import socket; socket.create_connection(("127.0.0.1", 7447), timeout=1).close()
+      test: ["CMD", "bash", "-c", "exec 3<>/dev/tcp/127.0.0.1/7447"]
       interval: 2s
       timeout: 3s
       retries: 5

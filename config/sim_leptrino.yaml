@@ -15,4 +15,6 @@ device:
   serial: SIM00001
   firmware: "1.31"
   filter_code: 2           # 100 Hz, the factory default (MAN-CFS)
+  hands_off_after_start_s: 0.5  # the operator lets go while the sensor connects: the host's
+                                # zero offset (200 frames, 0.17 s) never swallows a held force
   seed: 0

@@ -59,6 +59,13 @@ class SimSensorParams(BaseModel):
     serial: str = Field(default="SIM00001", max_length=8, description="Serial number")
     firmware: str = Field(default="1.31", max_length=4, description="Firmware version")
     filter_code: int = Field(default=2, ge=0, le=255, description="Digital filter code")
+    hands_off_after_start_s: float = Field(
+        default=0.0,
+        ge=0,
+        description="After each START the operator's hands stay off the grip this long (noise "
+        "only): the host zeroes over its first frames, as an operator lets go while the "
+        "sensor connects [s]",
+    )
     seed: int = Field(default=0, description="Noise RNG seed")
 
 
@@ -106,6 +113,7 @@ class SimSensor:
         self._rng = np.random.default_rng(self.params.seed)
         self._decoder = lp.FrameDecoder()
         self._index = 0  # next frame number k (scenario time k / rate)
+        self._hands_on_index = 0  # first frame of this stream with the operator's force
         self._t0_ns: int | None = None
         self._last_counts: lp.Counts = (0, 0, 0, 0, 0, 0)
         self._filter_code = self.params.filter_code
@@ -169,6 +177,9 @@ class SimSensor:
     def _start(self, now_ns: int) -> None:
         # Continue scenario time where the last stream stopped.
         self._t0_ns = now_ns - round(self._index * 1e9 / self.params.rate_hz)
+        self._hands_on_index = self._index + round(
+            self.params.hands_off_after_start_s * self.params.rate_hz
+        )
         self.streaming = True
 
     # ------------------------------------------------------------------ streaming
@@ -218,6 +229,8 @@ class SimSensor:
         else:
             t_s = self.t_offset_s + k / self.params.rate_hz
             fx, fy, fz = noisy_inputs_at(self.scenario, t_s, self._rng).force_n
+            if k < self._hands_on_index:
+                fx, fy, fz = self._rng.normal(0.0, self.scenario.noise.force_n, 3)
             h = self.params.grip_height_m
             counts, status = lp.si_to_counts((fx, fy, fz, -h * fy, h * fx, 0.0), self.rated)
             self._last_counts = counts

@@ -74,7 +74,7 @@ OWN_KEY = {
     "intention": "intention/estimate",
     "motion": "motion/command",
     "gateway": "follower/link",
-    "leader_sensor": "leader/force",
+    "leader_sensor": "leader/force_status",  # not the 1.2 kHz force: too costly to watch
     "vision": "leader/step_length",
 }
 FAULTS = ("kill", "stop", "pause")
@@ -146,7 +146,10 @@ class Observer:
         self._est: Inbox[IntentionEstimate] = self.bus.subscribe(ESTIMATE, capacity=cap)
         self._cmd: Inbox[MotionCommand] = self.bus.subscribe(MOTION_COMMAND, capacity=cap)
         self._link: Inbox[DeviceStatus] = self.bus.subscribe(FOLLOWER_LINK, capacity=cap)
-        self._leader = self.bus.subscribe_raw(f"lfr/{ROBOT}/leader/*", capacity=cap)
+        self._leader = [
+            self.bus.subscribe_raw(f"lfr/{ROBOT}/{OWN_KEY[name]}", capacity=cap)
+            for name in ("leader_sensor", "vision")
+        ]
 
     def mark(self, stamp_ns: int) -> None:
         """Start timing every key's first message from ``stamp_ns``."""
@@ -169,8 +172,9 @@ class Observer:
             for received in inbox.poll():
                 seen.append(received.msg)
                 self._note(received.key, received.recv_ns)
-        for sample in self._leader.poll():
-            self._note(sample.key, sample.recv_ns)
+        for raw in self._leader:
+            for sample in raw.poll():
+                self._note(sample.key, sample.recv_ns)
 
     def watch(self, seconds: float) -> None:
         end = time.monotonic() + seconds

@@ -137,3 +137,18 @@ def test_bad_control_commands_raise() -> None:
     for line in ("", "explode", "corrupt x", "freeze maybe", "stats now"):
         with pytest.raises(ControlError):
             dev.control(line)
+
+
+def test_hands_off_the_grip_after_each_start() -> None:
+    """For hands_off_after_start_s after a START the force is zero; then the scenario's."""
+    params = SimSensorParams(grip_height_m=0.0, hands_off_after_start_s=0.25)
+    dev = started(SimSensor(scenario(), params))
+    dec = lp.FrameDecoder()
+    frames = data_frames(dec, dev.stream(500 * MS))
+    held = [f for f in frames[:300] if f is not None]
+    assert len(held) == 300 and all(f.counts[0] == 0 for f in held)
+    assert frames[420] is not None and frames[420].counts[0] == 4200  # t = 0.35 s: 210 N
+    dev.receive(lp.request(lp.Command.STOP), 500 * MS)
+    dev.receive(lp.request(lp.Command.START), 600 * MS)  # a reconnected host zeroes again
+    again = data_frames(dec, dev.stream(700 * MS))
+    assert again and all(f is not None and f.counts[0] == 0 for f in again[:100])
