@@ -31,7 +31,7 @@ test: lint
 ## The compose fault suite with the host oversubscribed (stress-ng, 2 workers per core), then
 ## the recorder at full sim rates beside its own hog for 60 s. CI runs it after `make test`.
 test-stress: venv
-	LFR_FAULT_RESUME_S=15 scripts/with-cpu-hog.sh $(PY) -m pytest tests/compose/test_faults.py -q \
+	LFR_FAULT_RESUME_S=20 scripts/with-cpu-hog.sh $(PY) -m pytest tests/compose/test_faults.py -q \
 		-p no:cacheprovider
 	LFR_STARVED_S=60 $(PY) -m pytest tests/integration/test_recorder_starved.py -q -p no:cacheprovider
 

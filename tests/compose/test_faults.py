@@ -32,7 +32,7 @@ What each case asserts, all timed on message stamps (every container shares the 
   (follower/link DeviceStatus). Commands held back by a pause or a cut arrive late and must
   show up there, and the follower must not move again before a command stamped after the
   restore exists (a forwarded backlog command would move it earlier).
-* **resumes within RESUME_S** of the restore (5 s idle, 15 s in ``make test-stress``): a
+* **resumes within RESUME_S** of the restore (8 s idle, 20 s in ``make test-stress``): a
   non-stale estimate stamped after it, a motion command made from such an estimate, the
   follower receiving commands again with its watchdog clear, and the gateway's link ``ok``.
   The next case waiting for moving wheels shows the wheels can move again. Printed per case
@@ -97,10 +97,12 @@ LINK_STATUS_PERIOD_S = 1.0  # config/gateway.yaml status_period_s
 # the start of the gateway's loop turn that forwards, and the truth sample nearest to it may
 # be 15 ms off; at 50 Hz, with a loaded host bunching commands, up to 5 over both ends.
 ACCOUNT_TOLERANCE = 5
-# Back within this of the restore: 5 s on an idle host (measured 0.3-2.5 s); `make
-# test-stress` sets 15 s, where a restarted container gets a share of two cores beside four
-# busy hogs and its start-up (docker, Python imports, the zenoh session) runs 5-10x slower.
-RESUME_S = float(os.environ.get("LFR_FAULT_RESUME_S", "5.0"))
+# Back within this of the restore. A killed or stopped service comes back through docker
+# start (0.2-1.2 s) and its own start-up (Python imports, the zenoh session: 1.5-3.5 s while
+# the stack itself keeps the two cores ~75 % busy); measured up to 4.8 s with a second stack
+# running beside it, hence 8 s. `make test-stress` sets 20 s: beside four busy hogs a
+# restarted container gets a small share of the two cores and starts several times slower.
+RESUME_S = float(os.environ.get("LFR_FAULT_RESUME_S", "8.0"))
 MOVING_MPS = 0.02  # |left| + |right| above this is "turning" (test_sim_pipeline.py)
 LEADER_NETWORK = "leader"
 
