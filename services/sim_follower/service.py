@@ -30,22 +30,21 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from schemas.messages import ObstaclePose, SimTruth
+from schemas.messages import SimTruth
 from schemas.topics import SIM_TRUTH
 from services.common.bus import Bus, Publisher
 from services.common.clock import now_ns
 from services.common.runner import DeviceUnavailable, main_for
 from services.common.settings import ConfigError, ServiceSettings, resolve_config_file
 from services.scenario import Scenario, ScenarioError, World, load_scenario, loop_phase_s
+from services.sim_follower import truth as tr
 from services.sim_follower.simulator import SimParams, Simulator, Truth
-from services.sim_follower.world import clearance, discs_at
 
 # The real board's bootloader takes about 1 s; a short delay keeps reconnects quick.
 BOOT_DELAY_NS = 200_000_000
 NAME = "sim_follower"
 SUBSCRIBES = ()
 PUBLISHES = (SIM_TRUTH,)
-MAX_OBSTACLES = 64  # SimTruth.obstacles bound
 
 log = logging.getLogger("lfr.sim_follower")
 
@@ -179,53 +178,18 @@ class Link:
         self.listener.close()
 
 
-def _obstacles(world: World, t_s: float) -> tuple[ObstaclePose, ...]:
-    out = [
-        ObstaclePose(
-            kind="wall",
-            x_m=(w.x0_m + w.x1_m) / 2,
-            y_m=(w.y0_m + w.y1_m) / 2,
-            radius_m=((w.x1_m - w.x0_m) ** 2 + (w.y1_m - w.y0_m) ** 2) ** 0.5 / 2,
-        )
-        for w in world.walls
-    ]
-    out += [
-        ObstaclePose(
-            kind="box",
-            x_m=b.x_m,
-            y_m=b.y_m,
-            radius_m=((b.width_m / 2) ** 2 + (b.depth_m / 2) ** 2) ** 0.5,
-        )
-        for b in world.boxes
-    ]
-    out += [
-        ObstaclePose(kind="mover", x_m=d.x_m, y_m=d.y_m, radius_m=d.radius_m)
-        for d in discs_at(world, t_s)
-    ]
-    return tuple(out[:MAX_OBSTACLES])
-
-
 def truth_message(sim: Simulator, truth: Truth, pub: Publisher[SimTruth], mono_ns: int) -> SimTruth:
     """Ground truth on the wire; stamped with the wall clock, ages from the sim clock."""
-    r = truth.robot
     last = sim.firmware.last_command_ns
-    gap = clearance(
-        r.pose, sim.params.robot.footprint, sim.segments, discs_at(sim.world, truth.world_t_s)
-    )
-    return SimTruth(
-        header=pub.header(),
-        x_m=r.pose.x_m, y_m=r.pose.y_m, heading_rad=r.pose.heading_rad,
-        left_wheel_mps=r.left_mps, right_wheel_mps=r.right_mps,
-        lift_position_m=r.lift_m, arm_position_m=r.arm_m,
-        outriggers_deployed=r.outrigger == "deployed",
-        watchdog_tripped=truth.watchdog_tripped,
-        collisions=truth.collision_count,
-        in_collision=bool(truth.contacts),
-        nearest_obstacle_m=gap,
+    return tr.truth_message(
+        truth,
+        pub.header(),
+        world=sim.world,
+        segments=sim.segments,
+        footprint=sim.params.robot.footprint,
         last_command_age_s=None if last is None else max(0, mono_ns - last) / 1e9,
         commands_received=sim.firmware.commands_received,
-        obstacles=_obstacles(sim.world, truth.world_t_s),
-    )  # fmt: skip
+    )
 
 
 def load_world(settings: SimFollowerSettings) -> Scenario:

@@ -19,6 +19,7 @@ from schemas.topics import SIM_TRUTH
 from services.common.bus import Bus, Publisher
 from services.common.runner import DeviceUnavailable
 from services.sim_follower import simavr_link as link
+from services.sim_follower import truth as tr
 from services.sim_follower.simavr_body import LinkMonitor, SimavrBody
 from services.sim_follower.simavr_process import (
     ELF_CANDIDATES,
@@ -27,7 +28,6 @@ from services.sim_follower.simavr_process import (
     HarnessError,
     find,
 )
-from services.sim_follower.world import clearance, discs_at
 
 log = logging.getLogger("lfr.sim_follower.simavr")
 # Host bytes waiting for the MCU's UART, at most (about 1.4 s of the line): a USB-serial
@@ -39,30 +39,18 @@ MAX_READ = 65_536  # host bytes taken per step: the rest of a flood waits in TCP
 def truth_message(
     body: SimavrBody, monitor: LinkMonitor, pub: Publisher[SimTruth], mono_ns: int
 ) -> SimTruth:
-    from services.sim_follower.service import _obstacles  # the model path's helper
-
-    truth = body.truth(mono_ns, monitor)
-    r = truth.robot
-    # On the simulated MCU's clock: the firmware's watchdog runs on it, and a simulator that
-    # falls behind the wall clock must not look like a slow watchdog (or hide one).
-    age = monitor.command_age_s(body.last_cycle, body.frequency_hz)
-    gap = clearance(
-        r.pose, body.params.robot.footprint, body.segments, discs_at(body.world, truth.world_t_s)
-    )
-    return SimTruth(
-        header=pub.header(),
-        x_m=r.pose.x_m, y_m=r.pose.y_m, heading_rad=r.pose.heading_rad,
-        left_wheel_mps=r.left_mps, right_wheel_mps=r.right_mps,
-        lift_position_m=r.lift_m, arm_position_m=r.arm_m,
-        outriggers_deployed=r.outrigger == "deployed",
-        watchdog_tripped=truth.watchdog_tripped,
-        collisions=truth.collision_count,
-        in_collision=bool(truth.contacts),
-        nearest_obstacle_m=gap,
-        last_command_age_s=age,
+    """Ground truth on the wire, the last command's age on the simulated MCU's clock: the
+    firmware's watchdog runs on it, and a simulator that falls behind the wall clock must
+    not look like a slow watchdog (or hide one)."""
+    return tr.truth_message(
+        body.truth(mono_ns, monitor),
+        pub.header(),
+        world=body.world,
+        segments=body.segments,
+        footprint=body.params.robot.footprint,
+        last_command_age_s=monitor.command_age_s(body.last_cycle, body.frequency_hz),
         commands_received=monitor.commands_received,
-        obstacles=_obstacles(body.world, truth.world_t_s),
-    )  # fmt: skip
+    )
 
 
 def start_harness(harness: str | None, elf: str | None, report_us: int, speed: float) -> Harness:
