@@ -125,6 +125,9 @@ def test_l6470_run_reverses_on_the_fly_and_hardhiz(probe: Pump) -> None:
 
 
 def test_vl53l0x_xshut_address_change_and_continuous_ranging(probe: Pump) -> None:
+    # tBOOT (1.2 ms) after power-up: unpaced, a request can reach the MCU sooner than that
+    # in simulated time when the host is slow to send it.
+    settle(probe, 0.002)
     assert req(probe, "R", [0x29, 0xC0, 1]) == b"\x00\xee"  # all four up at 0x29 (floating)
     req(probe, "A", [0x0F, 0x00])  # every XSHUT low: all in reset
     settle(probe, 0.002)

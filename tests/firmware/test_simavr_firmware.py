@@ -156,13 +156,17 @@ def test_rejected_vectors_never_move_the_motors(mcu: Mcu) -> None:
     assert before == 100
     rejected = [r for r in VECTORS["rejected"] if r["follower_reason"] is not None]
     assert rejected
+    seen = len(mcu.telemetry())
     for r in rejected:
         mcu.send(bytes.fromhex(r["wire"]))
     mcu.until(lambda: mcu.drained())
     mcu.settle(0.1)
     tele = mcu.telemetry()
     assert tele[-1].last_command_seq == before
-    assert any(t.faults & pr.Fault.RX_REJECTED for t in tele[-5:])
+    # RX_REJECTED is in the TELEMETRY after a rejection; how many frames the feed spans
+    # depends on how fast the host feeds an unpaced MCU, so look at all of them.
+    assert any(t.faults & pr.Fault.RX_REJECTED for t in tele[seen:])
+    assert not tele[-1].faults & pr.Fault.RX_REJECTED  # cleared once reported
     for stream in VECTORS["streams"]:
         expected = [FRAMES[n] for n in stream["follower"]["frames"] if n in FRAMES]
         motions = [f for f in expected if f["kind"] == "motion"]
