@@ -13,12 +13,37 @@ the sim, NTP/PTP between the leader PC and the follower on hardware).
 
 from __future__ import annotations
 
+from enum import StrEnum
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema
 
-Behavior = Literal[
-    "move", "avoid_during_movement", "operate_arm", "avoid_during_arm_operation", "stop"
+
+# The one vocabulary of behaviors: the estimator, the motion generator, the simulators and the
+# tools all name them through this enum. Members are ``str``: a member equals its wire name,
+# hashes and prints as it. Their order is the behavior map's code order.
+class Behavior(StrEnum):
+    """The five behaviors of the behavior map (Table 2 of the paper), by their wire names."""
+
+    MOVE = "move"
+    AVOID_DURING_MOVEMENT = "avoid_during_movement"
+    OPERATE_ARM = "operate_arm"
+    AVOID_DURING_ARM_OPERATION = "avoid_during_arm_operation"
+    STOP = "stop"
+
+
+def _behavior_by_name(value: object) -> object:
+    # Strict mode takes only a member from Python; a caller's exact wire name ("move") is the
+    # same value, so it is looked up here. Anything else (bytes, "Move") is still refused.
+    return Behavior(value) if isinstance(value, str) else value
+
+
+# Exported inline, as a plain string enum in each field (the form the schemas always had, and
+# the one the shipped recordings embed), rather than as a shared $defs entry. pydantic gives an
+# enum field no title, so the fields below state theirs.
+_BEHAVIOR_JSON_SCHEMA = {"enum": [b.value for b in Behavior], "type": "string"}
+BehaviorField = Annotated[
+    Behavior, BeforeValidator(_behavior_by_name), WithJsonSchema(_BEHAVIOR_JSON_SCHEMA)
 ]
 SensorPosition = Literal["front", "back", "left", "right"]
 OutriggerCommand = Literal["retract", "hold", "deploy"]
@@ -175,8 +200,12 @@ class IntentionEstimate(Message):
     risk_corrected: float | None = Field(
         description="Risk used on the map (d'_R, or max(d_R, d'_R) if conservative); null if stale"
     )
-    behavior: Behavior = Field(description="Behavior from the corrected point (Table 2)")
-    raw_behavior: Behavior = Field(description="Behavior the raw point alone would give")
+    behavior: BehaviorField = Field(
+        title="Behavior", description="Behavior from the corrected point (Table 2)"
+    )
+    raw_behavior: BehaviorField = Field(
+        title="Raw Behavior", description="Behavior the raw point alone would give"
+    )
     stale: bool = Field(description="True when an input was too old or invalid: behavior is stop")
     stale_reason: str = Field(default="", max_length=256, description="Which input, and why")
     method: str = Field(default="paper", max_length=32, description="Estimator method")
@@ -195,8 +224,12 @@ class MisoperationEpisode(Message):
     start_stamp_ns: NonNegInt = Field(description="First disagreeing sample [ns]")
     end_stamp_ns: NonNegInt = Field(description="First agreeing sample after it [ns]")
     duration_s: float = Field(ge=0, description="end - start [s]")
-    raw_behavior: Behavior = Field(description="What the inputs alone asked for (most samples)")
-    kept_behavior: Behavior = Field(description="What the estimator kept doing (most samples)")
+    raw_behavior: BehaviorField = Field(
+        title="Raw Behavior", description="What the inputs alone asked for (most samples)"
+    )
+    kept_behavior: BehaviorField = Field(
+        title="Kept Behavior", description="What the estimator kept doing (most samples)"
+    )
     samples: int = Field(ge=1, description="Samples in the episode")
 
 
@@ -209,7 +242,7 @@ class MotionCommand(Message):
     lift_mps: float = Field(ge=-1.0, le=1.0, description="Lift speed, up positive [m/s]")
     arm_mps: float = Field(ge=-1.0, le=1.0, description="Arm extension speed, out positive [m/s]")
     outrigger: OutriggerCommand = Field(description="Outrigger command")
-    behavior: Behavior = Field(description="Behavior this command executes")
+    behavior: BehaviorField = Field(title="Behavior", description="Behavior this command executes")
     deadline_ns: NonNegInt = Field(description="Do not apply after this time [ns]")
     estimate_seq: int | None = Field(ge=0, description="Seq of the estimate it was made from")
     emergency_stop: bool = Field(default=False, description="Stop now, with maximum braking")
