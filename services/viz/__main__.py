@@ -1,0 +1,3 @@
+from services.viz.service import main
+
+main()
