@@ -8,7 +8,7 @@ import pytest
 from services.intention.behavior_map import MOVE, OPERATE_ARM, STOP
 from services.intention.estimator import BatchEstimator
 from services.intention.params import EstimatorParams
-from services.quality.campaign import (
+from tools.quality.campaign import (
     CampaignConfig,
     CampaignConfigError,
     generate_campaign,

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from services.intention import cli as intention_cli
 from services.intention.params import load_params
-from services.quality.cli import SeedsError, main, parse_seeds
+from tools.estimate import cli as intention_cli
+from tools.quality.cli import SeedsError, main, parse_seeds
 
 ROOT = Path(__file__).resolve().parents[2]
 

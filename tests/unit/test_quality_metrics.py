@@ -1,4 +1,4 @@
-"""Quality metrics on hand-made behavior sequences, and the issue's targets on a small campaign."""
+"""Quality metrics on hand-made behavior sequences, and the quality targets on a small campaign."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from services.intention.behavior_map import (
     STOP,
 )
 from services.intention.params import EstimatorParams
-from services.quality.campaign import Burst, generate_campaign
-from services.quality.metrics import (
+from tools.quality.campaign import Burst, generate_campaign
+from tools.quality.metrics import (
     AvoidOutcome,
     avoid_comparison,
     burst_suppressed,
@@ -21,7 +21,7 @@ from services.quality.metrics import (
     harmful,
     score_method,
 )
-from services.quality.report import method_params
+from tools.quality.report import method_params
 
 U8 = np.uint8
 
@@ -62,7 +62,7 @@ def test_avoid_comparison_counts_later_and_never() -> None:
     assert lost == 0.4
 
 
-def test_adaptive_meets_the_issue_targets_and_the_paper_does_not() -> None:
+def test_adaptive_meets_the_quality_targets_and_the_paper_does_not() -> None:
     sessions = generate_campaign(list(range(2000, 2030)))
     base = EstimatorParams()
     adaptive = score_method(method_params("adaptive", base), sessions)
