@@ -24,10 +24,11 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-Behavior = Literal[
-    "move", "avoid_during_movement", "operate_arm", "avoid_during_arm_operation", "stop"
-]
-Intention = Literal["move", "operate_arm", "stop"]
+from schemas.messages import Behavior
+
+# What an operator can mean: the three behaviors without the avoidance variants (those are
+# the estimator's reaction to risk, not an intention).
+Intention = Literal[Behavior.MOVE, Behavior.OPERATE_ARM, Behavior.STOP]
 
 
 class _Strict(BaseModel):

@@ -357,8 +357,13 @@ class Bus:
     def close(self) -> None:
         # The publishers' own account, for checking a recording against what was sent.
         for key, sent, last_seq, longest_ms in self.published():
-            log.info("published %s: %d messages, last seq %s, longest put %.1f ms",
-                     key, sent, last_seq, longest_ms)  # fmt: skip
+            log.info(
+                "published %s: %d messages, last seq %s, longest put %.1f ms",
+                key,
+                sent,
+                last_seq,
+                longest_ms,
+            )
         for inbox in self._inboxes:
             if inbox.subscriber is not None:
                 inbox.subscriber.undeclare()

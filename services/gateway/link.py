@@ -3,7 +3,7 @@
 Time arrives as ``now_ns`` (the gateway's clock, same epoch as message deadlines); every
 function returns a new frozen state, so the shell only performs the I/O it is told to.
 
-Forwarding (reference/reliability.md §1.1, R2 and R4):
+Forwarding (docs/reliability.md):
 
 * A MotionCommand is forwarded only while it is fresh by its stamp (at most
   ``command_max_age_s`` old, at most ``clock_tolerance_s`` ahead of the gateway's clock:
@@ -17,7 +17,8 @@ Forwarding (reference/reliability.md §1.1, R2 and R4):
   STOP, and repeat it every ``stop_repeat_s`` while it stays stale, so one lost STOP does not
   matter. The follower's own 250 ms watchdog stays the guarantee; STOP is the fast path.
 
-Link (waiting_for_ready → running → lost → reconnecting → waiting_for_ready ...):
+Link (the shared supervisor, services/supervisor.py: reconnecting -> starting -> running ->
+lost -> reconnecting ...; here "starting" is waiting for READY):
 
 * After the port opens, READY must arrive within ``ready_timeout_s`` (3 s: a Mega's bootloader
   waits ~1 s after the DTR reset, then the sketch initialises four ToF sensors).
@@ -30,9 +31,9 @@ Link (waiting_for_ready → running → lost → reconnecting → waiting_for_re
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from enum import StrEnum
 
 from schemas.freshness import DEFAULT_CLOCK_TOLERANCE_S, Freshness, Verdict
+from services import supervisor as sv
 from services.gateway.protocol import PROTOCOL_VERSION
 
 NS_PER_S = 1_000_000_000
@@ -77,6 +78,10 @@ class LinkParams:
     def freshness(self) -> Freshness:
         return Freshness(self.command_max_age_s, self.clock_tolerance_s)
 
+    @property
+    def backoff(self) -> sv.Backoff:
+        return sv.Backoff(self.backoff_initial_s, self.backoff_max_s)
+
 
 def _ns(seconds: float) -> int:
     return round(seconds * NS_PER_S)
@@ -115,8 +120,13 @@ def on_command(
         return replace(fw, dropped_reordered=fw.dropped_reordered + 1), False
     # A stamp up to the tolerance ahead is accepted, but the order is kept from "now": a
     # fresh command stamped after this moment must never be taken for an old one.
-    new = replace(fw, last_forward_ns=now_ns, last_stamp_ns=min(stamp_ns, now_ns),
-                  last_stop_ns=None, forwarded=fw.forwarded + 1)  # fmt: skip
+    new = replace(
+        fw,
+        last_forward_ns=now_ns,
+        last_stamp_ns=min(stamp_ns, now_ns),
+        last_stop_ns=None,
+        forwarded=fw.forwarded + 1,
+    )
     return new, True
 
 
@@ -146,93 +156,20 @@ def next_tick_ns(fw: Forwarder, now_ns: int, params: LinkParams) -> int:
 # --- link supervision -------------------------------------------------------------------
 
 
-class Phase(StrEnum):
-    """Where the serial link is."""
-
-    WAITING_FOR_READY = "waiting_for_ready"
-    RUNNING = "running"
-    LOST = "lost"
-    RECONNECTING = "reconnecting"
-
-
-@dataclass(frozen=True, slots=True)
-class Link:
-    """Serial link state. Starts reconnecting with a retry due at once."""
-
-    phase: Phase = Phase.RECONNECTING
-    since_ns: int = 0
-    retry_at_ns: int = 0
-    failures: int = 0  # consecutive failed attempts since the last READY
-    last_rx_ns: int = 0
-    reason: str = ""
-    reconnects: int = 0  # times the link was lost
-
-
-def backoff_s(failures: int, params: LinkParams) -> float:
-    """Delay before the next open after ``failures`` consecutive failures (>= 1)."""
-    exponent = max(failures - 1, 0)
-    return min(params.backoff_max_s, params.backoff_initial_s * 2.0 ** min(exponent, 30))
-
-
-def should_open(link: Link, now_ns: int) -> bool:
-    """True when the shell should try to open the port now."""
-    return link.phase is Phase.RECONNECTING and now_ns >= link.retry_at_ns
-
-
-def on_opened(link: Link, now_ns: int) -> Link:
-    """The port opened: wait for READY."""
-    return replace(link, phase=Phase.WAITING_FOR_READY, since_ns=now_ns, last_rx_ns=now_ns,
-                   reason="")  # fmt: skip
-
-
-def on_open_failed(link: Link, now_ns: int, params: LinkParams, reason: str) -> Link:
-    """The port would not open: schedule the next attempt."""
-    failures = link.failures + 1
-    retry = now_ns + _ns(backoff_s(failures, params))
-    return replace(link, phase=Phase.RECONNECTING, since_ns=now_ns, retry_at_ns=retry,
-                   failures=failures, reason=reason)  # fmt: skip
-
-
-def _lost(link: Link, now_ns: int, reason: str) -> Link:
-    return replace(link, phase=Phase.LOST, since_ns=now_ns, reason=reason,
-                   reconnects=link.reconnects + 1)  # fmt: skip
-
-
-def on_ready(link: Link, now_ns: int, protocol_version: int) -> Link:
+def on_ready(link: sv.Link, now_ns: int, protocol_version: int) -> sv.Link:
     """READY received: run if the version matches, otherwise the link is lost."""
     if protocol_version != PROTOCOL_VERSION:
-        return _lost(link, now_ns, f"follower speaks protocol {protocol_version}, "
-                                   f"gateway {PROTOCOL_VERSION}")  # fmt: skip
-    return replace(link, phase=Phase.RUNNING, since_ns=now_ns, last_rx_ns=now_ns, failures=0,
-                   reason="")  # fmt: skip
+        reason = f"follower speaks protocol {protocol_version}, gateway {PROTOCOL_VERSION}"
+        return sv.on_lost(link, now_ns, reason)
+    return sv.on_running(link, now_ns)
 
 
-def on_telemetry(link: Link, now_ns: int) -> Link:
-    """TELEMETRY received (refreshes the silence timer)."""
-    return replace(link, last_rx_ns=now_ns)
-
-
-def on_io_error(link: Link, now_ns: int, reason: str) -> Link:
-    """The port failed (read/write error, peer closed)."""
-    if link.phase in (Phase.LOST, Phase.RECONNECTING):
-        return link
-    return _lost(link, now_ns, reason)
-
-
-def on_check(link: Link, now_ns: int, params: LinkParams) -> Link:
+def on_check(link: sv.Link, now_ns: int, params: LinkParams) -> sv.Link:
     """Apply the READY and TELEMETRY timeouts."""
-    if link.phase is Phase.WAITING_FOR_READY and now_ns - link.since_ns > _ns(
-        params.ready_timeout_s
+    if link.phase is sv.Phase.STARTING and now_ns - link.since_ns > _ns(params.ready_timeout_s):
+        return sv.on_lost(link, now_ns, f"no READY within {params.ready_timeout_s} s")
+    if link.phase is sv.Phase.RUNNING and now_ns - link.last_rx_ns > _ns(
+        params.telemetry_timeout_s
     ):
-        return _lost(link, now_ns, f"no READY within {params.ready_timeout_s} s")
-    if link.phase is Phase.RUNNING and now_ns - link.last_rx_ns > _ns(params.telemetry_timeout_s):
-        return _lost(link, now_ns, f"no TELEMETRY for {params.telemetry_timeout_s} s")
+        return sv.on_lost(link, now_ns, f"no TELEMETRY for {params.telemetry_timeout_s} s")
     return link
-
-
-def on_closed(link: Link, now_ns: int, params: LinkParams) -> Link:
-    """The shell closed a lost port: reconnect after the back-off."""
-    failures = link.failures + 1
-    retry = now_ns + _ns(backoff_s(failures, params))
-    return replace(link, phase=Phase.RECONNECTING, since_ns=now_ns, retry_at_ns=retry,
-                   failures=failures)  # fmt: skip

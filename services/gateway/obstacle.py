@@ -4,7 +4,7 @@ Each of the four VL53L0X sensors reports ``range_mm`` and ``range_status`` in ev
 frame, stamped with the follower's ``uptime_ms`` (u32, wraps). Per sensor:
 
 * A reading is a distance only if ``status == 0`` and ``range_mm < 8190``; 8190/8191 are the
-  VL53L0X's out-of-range codes, 65535 a driver timeout (reference/hardware.md §2). Anything
+  VL53L0X's out-of-range codes, 65535 a driver timeout (docs/sources.md §2). Anything
   else means "no obstacle": ``distance_m = None``, velocity 0, and that sensor's history is
   cleared, so a later target never inherits a slope from an earlier one.
 * The approach velocity [m/s], positive when closing, is minus the least-squares slope of

@@ -8,12 +8,12 @@ Byte-by-byte specification, with golden frames, in ``docs/protocol.md``. In shor
 * ``body = type:u8 | seq:u16 | payload | crc:u16``. Every multi-byte field is little-endian,
   *the CRC included*. The CRC is CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, not reflected,
   no final xor; check value 0x29B1 for b"123456789") over ``type | seq | payload``; in Python
-  that is ``binascii.crc_hqx(data, 0xFFFF)`` (reference/hardware.md §4.1).
+  that is ``binascii.crc_hqx(data, 0xFFFF)`` (docs/sources.md §4).
 * Payloads have one fixed length per frame type, fields packed without padding. Floats are
   IEEE-754 binary32 little-endian (avr-gcc's ``float``/``double`` on the Mega); they must be
   finite. Type values with the high bit set travel follower -> host.
 * The longest frame (TELEMETRY) is 44 bytes on the wire, inside the Mega's 64-byte RX buffer
-  (reference/hardware.md §4.1), so a receiver may discard any run longer than 64 bytes.
+  (docs/sources.md §4), so a receiver may discard any run longer than 64 bytes.
 
 ``encode(frame, seq)`` returns the delimited bytes; ``Decoder.feed(data)`` returns the frames
 completed by ``data`` and counts each rejected chunk by reason. ``feed`` never raises.
@@ -29,12 +29,14 @@ from dataclasses import dataclass, fields
 from enum import IntEnum, IntFlag, StrEnum
 from typing import Any, NamedTuple
 
+from cobs import cobs as _cobs
+
 PROTOCOL_VERSION = 1
 DELIMITER = 0x00
 MAX_ENCODED_LEN = 64  # bytes between delimiters a receiver keeps (the Mega's RX buffer)
 SEQ_MODULUS = 1 << 16
 SENSOR_POSITIONS = ("front", "back", "left", "right")  # order of the four ToF fields
-RANGE_OUT_OF_RANGE_MM = 8190  # VL53L0X: >= 8190 means no target (reference/hardware.md §2)
+RANGE_OUT_OF_RANGE_MM = 8190  # VL53L0X: >= 8190 means no target (docs/sources.md §2)
 MAX_SPEED_MM_S = 10_000.0  # protocol bound on any commanded or measured speed
 MAX_POSITION_MM = 100_000.0  # protocol bound on any reported position
 
@@ -238,74 +240,25 @@ _FAULTS = tuple(Fault(i) for i in range(_VALID_FAULTS + 1))
 
 
 # --- COBS -----------------------------------------------------------------------------
+# Basic COBS from the ``cobs`` package (its C extension; pure Python where that cannot build):
+# about ten times the hand-written stuffing it replaced (docs/benchmarks.md, bench_protocol).
+# The package is untyped: these name what its two functions take and give.
 
-_CODE = tuple(bytes([i]) for i in range(256))
-_SHORT_COBS = 254  # a chunk shorter than this holds no full 254-byte block: the fast paths
+_stuff: Callable[[bytes], bytes] = _cobs.encode
+_unstuff: Callable[[bytes], bytes] = _cobs.decode
 
 
 def cobs_encode(data: bytes) -> bytes:
     """COBS-encode ``data`` (no delimiter added). Output has no zero byte."""
-    if len(data) < _SHORT_COBS:  # every frame of ours: no block can reach the 254-byte limit
-        return b"".join([_CODE[len(c) + 1] + c for c in data.split(b"\x00")])
-    out = bytearray()
-    chunks = data.split(b"\x00")
-    last = len(chunks) - 1
-    for i, chunk in enumerate(chunks):
-        while len(chunk) >= 254:
-            out.append(0xFF)
-            out += chunk[:254]
-            chunk = chunk[254:]
-            if not chunk and i == last:
-                return bytes(out)  # a final full block needs no trailing code byte
-        out.append(len(chunk) + 1)
-        out += chunk
-    return bytes(out)
-
-
-def _unstuff_short(data: bytes) -> bytearray:
-    """COBS-decode a non-empty chunk of fewer than 255 bytes holding no zero byte, in place.
-
-    Returns a copy of ``data`` whose code bytes are overwritten with the zeros they stand
-    for; the decoded bytes are ``[1:]`` (the first code byte stands for no zero). In a chunk
-    this short a 0xFF code always overruns, so "every code but 0xFF marks a zero" holds.
-    Walking the code chain costs one step per zero, with no slices or joins.
-    """
-    n = len(data)
-    buf = bytearray(data)
-    i = data[0]
-    while i < n:
-        code = buf[i]
-        buf[i] = 0
-        i += code  # code >= 1: the caller guarantees no zero byte, so this always advances
-    if i != n:
-        raise CobsError(f"code chain ends at {i}, past {n} bytes")
-    return buf
-
-
-def _cobs_unstuff(data: bytes) -> bytes:
-    """COBS-decode ``data`` known to hold no zero byte (a chunk split at delimiters)."""
-    n = len(data)
-    if 0 < n < _SHORT_COBS:
-        return bytes(_unstuff_short(data)[1:])
-    parts = []
-    i = 0
-    while i < n:
-        code = data[i]
-        end = i + code
-        if end > n:
-            raise CobsError(f"code {code} at {i} overruns {n} bytes")
-        parts.append(data[i + 1 : end])
-        i = end
-        if code != 0xFF and i < n:
-            parts.append(b"\x00")
-    return b"".join(parts)
+    return _stuff(data)
 
 
 def cobs_decode(data: bytes) -> bytes:
     """Decode one COBS block sequence (no delimiter). Raises CobsError if malformed."""
-    if 0 in data:
-        raise CobsError("zero byte inside COBS data")
-    return _cobs_unstuff(data)
+    try:
+        return _unstuff(data)
+    except _cobs.DecodeError as exc:  # a zero byte inside, or a code past the end
+        raise CobsError(str(exc)) from None
 
 
 # --- sequence numbers -----------------------------------------------------------------
@@ -361,17 +314,32 @@ def _telemetry_data(f: TelemetryFrame, seq: int) -> bytes:
     if len(f.ranges_mm) != 4 or len(f.range_status) != 4:
         raise EncodeError("telemetry needs exactly four ranges and four statuses")
     v, x = MAX_SPEED_MM_S, MAX_POSITION_MM
-    if not (-v <= f.left_wheel_mm_s <= v and -v <= f.right_wheel_mm_s <= v
-            and -x <= f.lift_position_mm <= x and -x <= f.arm_position_mm <= x):  # fmt: skip
+    if not (
+        -v <= f.left_wheel_mm_s <= v
+        and -v <= f.right_wheel_mm_s <= v
+        and -x <= f.lift_position_mm <= x
+        and -x <= f.arm_position_mm <= x
+    ):
         raise EncodeError(f"telemetry float out of range or not finite: {f}")
     faults = int(f.faults)
     if faults & ~_VALID_FAULTS or f.outrigger not in _OUTRIGGER_STATE_VALUES:
         raise EncodeError(f"faults={faults:#x} outrigger={f.outrigger!r}")
     return _pack(
-        _TELEMETRY_DATA, "telemetry", 0x81, seq, *f.ranges_mm, *f.range_status,
-        f.left_wheel_mm_s, f.right_wheel_mm_s, f.lift_position_mm, f.arm_position_mm,
-        f.outrigger, faults, f.uptime_ms, f.last_command_seq,
-    )  # fmt: skip
+        _TELEMETRY_DATA,
+        "telemetry",
+        0x81,
+        seq,
+        *f.ranges_mm,
+        *f.range_status,
+        f.left_wheel_mm_s,
+        f.right_wheel_mm_s,
+        f.lift_position_mm,
+        f.arm_position_mm,
+        f.outrigger,
+        faults,
+        f.uptime_ms,
+        f.last_command_seq,
+    )
 
 
 def _stop_data(f: StopFrame, seq: int) -> bytes:
@@ -412,12 +380,7 @@ def encode_body(frame: Frame, seq: int) -> bytes:
 
 def encode(frame: Frame, seq: int) -> bytes:
     """The frame as it goes on the wire: ``COBS(body)`` followed by the 0x00 delimiter."""
-    data = (_ENCODERS.get(type(frame)) or _encoder(frame))(frame, seq)
-    body = data + _CRC.pack(binascii.crc_hqx(data, 0xFFFF))
-    # cobs_encode's short path inlined (a body is at most 39 bytes), delimiter in the join
-    parts = [_CODE[len(c) + 1] + c for c in body.split(b"\x00")]
-    parts.append(b"\x00")
-    return b"".join(parts)
+    return _stuff(encode_body(frame, seq)) + b"\x00"
 
 
 # --- decoding -------------------------------------------------------------------------
@@ -582,7 +545,7 @@ class Decoder:
                 self.rejected[RejectReason.OVERFLOW] += 1
                 continue
             try:
-                out.append(_parse(_unstuff_short(chunk), 1))
+                out.append(_parse(cobs_decode(chunk), 0))
             except StopReasonError as exc:
                 self.rejected[exc.reason] += 1
                 if self.obey_bad_stop:

@@ -15,7 +15,10 @@ One sample goes through
    future work). It opens at the first such sample and closes at the first sample after it.
 
 ``LiveEstimator`` does this per sample for the live service; ``BatchEstimator`` does it on
-arrays for files. Both carry their history across calls and give bit-identical results.
+arrays for files. Steps 1-3 are written once (``_Core``), over values that are floats for one
+sample and arrays for many (see ``kind``): both carry their history across calls and give
+bit-identical results by construction. What stays per path is the shape of the inputs (a
+tuple of sensors with None for far, or 2-D arrays with inf) and of the results.
 A missing distance (nothing in range) counts as far: beyond the VF peak, membership VF = 1.
 Time arrives as ``stamp_ns`` arguments; nothing here reads a clock.
 """
@@ -23,31 +26,33 @@ Time arrives as ``stamp_ns`` arguments; nothing here reads a clock.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, Generic, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
+from schemas.messages import Behavior
 from services.intention.adaptive import AdaptiveFilter
-from services.intention.behavior_map import BEHAVIORS, STOP, Behavior, classify, classify_array
+from services.intention.behavior_map import BEHAVIORS, STOP, BehaviorMap
 from services.intention.fuzzy import (
     ARM_TABLE,
     MOVEMENT_TABLE,
     RISK_TABLE,
     Partition,
-    infer2,
-    infer2_array,
-    infer3,
-    infer3_array,
+    Rules2,
+    Rules3,
 )
-from services.intention.history import History, HistoryArray
+from services.intention.history import History
+from services.intention.kind import MANY, ONE, CodeArray, Kind, X
+from services.intention.kind import FloatArray as FloatArray  # re-exported for the tools
 from services.intention.params import EstimatorParams
 
-FloatArray = npt.NDArray[np.float64]
-CodeArray = npt.NDArray[np.uint8]
 StampArray = npt.NDArray[np.int64]
+# The estimate of one sample or of a chunk: M, A, R, M', A', R', then the behavior codes of
+# the corrected and of the raw point (ints for one sample, code arrays for a chunk).
+Estimate = tuple[X, X, X, X, X, X, Any, Any]
 
 
 class EstimatorError(ValueError):
@@ -84,7 +89,7 @@ class EstimatorInputs:
 
 
 @dataclass(frozen=True, slots=True)
-class MisoperationEpisode:
+class Episode:
     """A stretch where history kept a behavior other than the one the inputs said."""
 
     start_ns: int
@@ -116,7 +121,7 @@ class EstimateResult(NamedTuple):
     behavior: Behavior
     raw_behavior: Behavior
     stale: bool
-    episode: MisoperationEpisode | None = None
+    episode: Episode | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -154,34 +159,84 @@ class BatchResult:
         return int(self.movement.shape[0])
 
 
-class _Model:
-    """The three rule bases with their partitions, shared by both paths."""
+class _Core(Generic[X]):
+    """Steps 1-3 compiled for one sample (floats) or for chunks (arrays), with the state."""
 
-    def __init__(self, params: EstimatorParams) -> None:
-        self.distance = Partition(params.distance_peaks_m)
-        self.velocity = Partition(params.velocity_peaks_mps)
-        self.force = Partition(params.force_peaks_n)
-        self.step = Partition(params.step_peaks_mm)
-        self.risk_table = np.asarray(RISK_TABLE, dtype=np.float64)
-        self.movement_table = np.asarray(MOVEMENT_TABLE, dtype=np.float64)
-        self.arm_table = np.asarray(ARM_TABLE, dtype=np.float64)
+    def __init__(self, params: EstimatorParams, kind: Kind[X]) -> None:
+        self.distance: Partition[X] = Partition(params.distance_peaks_m, kind)
+        self.velocity: Partition[X] = Partition(params.velocity_peaks_mps, kind)
+        self.force: Partition[X] = Partition(params.force_peaks_n, kind)
+        self.step: Partition[X] = Partition(params.step_peaks_mm, kind)
+        self.risk_rules: Rules2[X] = Rules2(RISK_TABLE, kind)
+        self.movement_rules: Rules3[X] = Rules3(MOVEMENT_TABLE, kind)
+        self.arm_rules: Rules3[X] = Rules3(ARM_TABLE, kind)
+        self.map: BehaviorMap[X] = BehaviorMap(kind)
+        self.kind: Kind[X] = kind
+        self.movement: History[X] = History(params.history_length, params.gain_movement, kind)
+        self.arm: History[X] = History(params.history_length, params.gain_arm, kind)
+        self.risk: History[X] = History(params.history_length, params.gain_risk, kind)
+        self.history = params.use_history
+        self.conservative = params.risk_history == "conservative"
+        self.adaptive = (
+            AdaptiveFilter(
+                params.adaptive, params.gain_movement, params.gain_arm, params.history_length
+            )
+            if params.method == "adaptive"
+            else None
+        )
+
+    def most_dangerous(self, sensors: Iterable[tuple[X, X]]) -> X:
+        """Equation (1) for R per (distance, velocity) sensor (at least one): their maximum."""
+        infer, distance, velocity = self.risk_rules.infer, self.distance, self.velocity
+        risk: X | None = None
+        for d, v in sensors:
+            r = infer(distance.locate(d), velocity.locate(v))
+            risk = r if risk is None else self.kind.maximum(risk, r)
+        assert risk is not None, "no sensor"
+        return risk
+
+    def estimate(self, fx_n: X, fy_n: X, fz_n: X, step_mm: X, risk: X) -> Estimate[X]:
+        """Equation (1) for M and A, the correction, and the map on both points."""
+        locate = self.force.locate
+        fx = locate(fx_n)
+        step = self.step.locate(step_mm)
+        movement = self.movement_rules.infer(fx, locate(fy_n), step)
+        arm = self.arm_rules.infer(fx, locate(fz_n), step)
+        movement_c, arm_c, risk_c = self.correct(movement, arm, risk, fx_n, fz_n)
+        classify = self.map.classify
+        return (
+            movement,
+            arm,
+            risk,
+            movement_c,
+            arm_c,
+            risk_c,
+            classify(movement_c, arm_c, risk_c),
+            classify(movement, arm, risk),
+        )
+
+    def correct(self, movement: X, arm: X, risk: X, fx_n: X, fz_n: X) -> tuple[X, X, X]:
+        """Step 2 as configured: none, the adaptive method, or equation (2)."""
+        if not self.history:
+            return movement, arm, risk
+        if self.adaptive is not None:
+            return self.adaptive.correct(movement, arm, risk, fx_n, fz_n)
+        risk_c = self.risk.correct(risk)
+        if self.conservative:
+            risk_c = self.kind.maximum(risk_c, risk)  # history may raise R, never lower it
+        return self.movement.correct(movement), self.arm.correct(arm), risk_c
+
+    def reset(self) -> None:
+        """Clear the three history windows to zeros (and the adaptive state)."""
+        self.movement.reset()
+        self.arm.reset()
+        self.risk.reset()
+        if self.adaptive is not None:
+            self.adaptive.reset()
 
 
-def raw_indices(model: _Model, inputs: EstimatorInputs) -> tuple[float, float, float]:
-    """Equation (1) for M, A and R of one sample (R: the maximum over the sensors)."""
-    movement = infer3(
-        MOVEMENT_TABLE, model.force, inputs.fx_n, inputs.fy_n, model.step, inputs.step_length_mm
-    )
-    arm = infer3(
-        ARM_TABLE, model.force, inputs.fx_n, inputs.fz_n, model.step, inputs.step_length_mm
-    )
-    obstacles = inputs.obstacles or ((None, 0.0),)
-    risk = -math.inf
-    for distance_m, velocity_mps in obstacles:
-        d = math.inf if distance_m is None else distance_m
-        r = infer2(RISK_TABLE, model.distance, d, model.velocity, velocity_mps)
-        risk = r if r > risk else risk
-    return movement, arm, risk
+# No sensor sees anything: far, at 0 m/s.
+_NOTHING_IN_RANGE: tuple[tuple[float | None, float], ...] = ((None, 0.0),)
 
 
 class EpisodeTracker:
@@ -194,7 +249,7 @@ class EpisodeTracker:
         self._start_ns = 0
         self._count = 0
 
-    def update(self, stamp_ns: int, raw: int, kept: int) -> MisoperationEpisode | None:
+    def update(self, stamp_ns: int, raw: int, kept: int) -> Episode | None:
         """Feed one sample; returns the episode that this sample closed, if any."""
         pair = self._pair
         if pair is not None and pair[0] == raw and pair[1] == kept:
@@ -202,7 +257,7 @@ class EpisodeTracker:
             return None
         closed = None
         if pair is not None:
-            closed = MisoperationEpisode(
+            closed = Episode(
                 start_ns=self._start_ns,
                 end_ns=stamp_ns,
                 samples=self._count,
@@ -214,9 +269,7 @@ class EpisodeTracker:
         self._count = 1
         return closed
 
-    def update_batch(
-        self, stamps_ns: StampArray, raw: CodeArray, kept: CodeArray
-    ) -> list[MisoperationEpisode]:
+    def update_batch(self, stamps_ns: StampArray, raw: CodeArray, kept: CodeArray) -> list[Episode]:
         """Feed a chunk; only the samples where the pair changes need the scalar update."""
         if raw.shape[0] == 0:
             return []
@@ -225,7 +278,7 @@ class EpisodeTracker:
         changed[1:] = pair[1:] != pair[:-1]
         changed[0] = True
         idx = np.flatnonzero(changed)
-        closed: list[MisoperationEpisode] = []
+        closed: list[Episode] = []
         run_ends = np.append(idx[1:], pair.shape[0])
         for start, end in zip(idx.tolist(), run_ends.tolist(), strict=True):
             episode = self.update(int(stamps_ns[start]), int(raw[start]), int(kept[start]))
@@ -245,47 +298,22 @@ class LiveEstimator:
 
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
-        self._model = _Model(params)
-        self._movement = History(params.history_length, params.gain_movement)
-        self._arm = History(params.history_length, params.gain_arm)
-        self._risk = History(params.history_length, params.gain_risk)
-        self._history = params.use_history
-        self._conservative = params.risk_history == "conservative"
-        self._adaptive = AdaptiveFilter(params.adaptive) if params.method == "adaptive" else None
+        self._core = _Core(params, ONE)
         self._episodes = EpisodeTracker()
 
     def step(self, inputs: EstimatorInputs | None, stamp_ns: int) -> EstimateResult:
         """Estimate one sample taken at ``stamp_ns``; None (stale or invalid) gives a stop."""
         if inputs is None or not inputs.is_finite():
             return self._stale(stamp_ns)
-        movement, arm, risk = raw_indices(self._model, inputs)
-        if self._history and self._adaptive is not None:
-            movement_c, arm_c, risk_c = self._adaptive.step(
-                movement, arm, risk, inputs.fx_n, inputs.fz_n
-            )
-        elif self._history:
-            movement_c = self._movement.correct(movement)
-            arm_c = self._arm.correct(arm)
-            risk_c = self._risk.correct(risk)
-            if self._conservative and risk > risk_c:
-                risk_c = risk
-        else:
-            movement_c, arm_c, risk_c = movement, arm, risk
-        kept = classify(movement_c, arm_c, risk_c)
-        raw = classify(movement, arm, risk)
+        core = self._core
+        sensors = inputs.obstacles or _NOTHING_IN_RANGE
+        risk = core.most_dangerous((math.inf if d is None else d, v) for d, v in sensors)
+        m, a, r, m_c, a_c, r_c, kept, raw = core.estimate(
+            inputs.fx_n, inputs.fy_n, inputs.fz_n, inputs.step_length_mm, risk
+        )
         episode = self._episodes.update(stamp_ns, raw, kept)
         return EstimateResult(
-            stamp_ns,
-            movement,
-            arm,
-            risk,
-            movement_c,
-            arm_c,
-            risk_c,
-            BEHAVIORS[kept],
-            BEHAVIORS[raw],
-            False,
-            episode,
+            stamp_ns, m, a, r, m_c, a_c, r_c, BEHAVIORS[kept], BEHAVIORS[raw], False, episode
         )
 
     def _stale(self, stamp_ns: int) -> EstimateResult:
@@ -293,15 +321,13 @@ class LiveEstimator:
         self.reset_history()
         episode = self._episodes.update(stamp_ns, STOP, STOP)
         nan = math.nan
-        return EstimateResult(stamp_ns, nan, nan, nan, nan, nan, nan, "stop", "stop", True, episode)
+        return EstimateResult(
+            stamp_ns, nan, nan, nan, nan, nan, nan, Behavior.STOP, Behavior.STOP, True, episode
+        )
 
     def reset_history(self) -> None:
         """Clear the three history windows to zeros (and the adaptive state)."""
-        self._movement.reset()
-        self._arm.reset()
-        self._risk.reset()
-        if self._adaptive is not None:
-            self._adaptive.reset()
+        self._core.reset()
 
     def reset(self) -> None:
         """Back to the initial state: empty history, no open episode."""
@@ -309,35 +335,12 @@ class LiveEstimator:
         self._episodes.reset()
 
 
-def _risk_array(model: _Model, distance_m: FloatArray, velocity_mps: FloatArray) -> FloatArray:
-    if distance_m.shape != velocity_mps.shape:
-        raise BatchShapeError(
-            f"distance shape {distance_m.shape} differs from velocity shape {velocity_mps.shape}"
-        )
-    if distance_m.ndim == 1:
-        return infer2_array(
-            model.risk_table, model.distance, distance_m, model.velocity, velocity_mps
-        )
-    per_sensor = [
-        infer2_array(
-            model.risk_table, model.distance, distance_m[:, s], model.velocity, velocity_mps[:, s]
-        )
-        for s in range(distance_m.shape[1])
-    ]
-    risk: FloatArray = np.max(np.stack(per_sensor, axis=1), axis=1)
-    return risk
-
-
 class BatchEstimator:
     """Vectorised estimator for files; call :meth:`run` on consecutive chunks."""
 
     def __init__(self, params: EstimatorParams) -> None:
         self.params = params
-        self._model = _Model(params)
-        self._movement = HistoryArray(params.history_length, params.gain_movement)
-        self._arm = HistoryArray(params.history_length, params.gain_arm)
-        self._risk = HistoryArray(params.history_length, params.gain_risk)
-        self._adaptive = AdaptiveFilter(params.adaptive) if params.method == "adaptive" else None
+        self._core = _Core(params, MANY)
 
     def run(self, inputs: BatchInputs) -> BatchResult:
         """Estimate a chunk of consecutive samples, continuing the history of earlier chunks."""
@@ -345,43 +348,23 @@ class BatchEstimator:
         for name in ("fy_n", "fz_n", "step_length_mm"):
             if getattr(inputs, name).shape != (n,):
                 raise BatchShapeError(f"{name} has shape {getattr(inputs, name).shape}, not ({n},)")
-        if inputs.distance_m.shape[0] != n:
-            raise BatchShapeError(f"distance_m has {inputs.distance_m.shape[0]} rows, not {n}")
-        m = self._model
-        movement = infer3_array(
-            m.movement_table, m.force, inputs.fx_n, inputs.fy_n, m.step, inputs.step_length_mm
-        )
-        arm = infer3_array(
-            m.arm_table, m.force, inputs.fx_n, inputs.fz_n, m.step, inputs.step_length_mm
-        )
-        risk = _risk_array(m, inputs.distance_m, inputs.velocity_mps)
-        if self.params.use_history and self._adaptive is not None:
-            movement_c, arm_c, risk_c = self._adaptive.run(
-                movement, arm, risk, inputs.fx_n, inputs.fz_n
+        distance, velocity = inputs.distance_m, inputs.velocity_mps
+        if distance.shape[0] != n:
+            raise BatchShapeError(f"distance_m has {distance.shape[0]} rows, not {n}")
+        if distance.shape != velocity.shape:
+            raise BatchShapeError(
+                f"distance shape {distance.shape} differs from velocity shape {velocity.shape}"
             )
-        elif self.params.use_history:
-            movement_c = self._movement.correct(movement)
-            arm_c = self._arm.correct(arm)
-            risk_c = self._risk.correct(risk)
-            if self.params.risk_history == "conservative":
-                risk_c = np.maximum(risk_c, risk)
-        else:
-            movement_c, arm_c, risk_c = movement, arm, risk
+        sensors = (
+            [(distance, velocity)]
+            if distance.ndim == 1
+            else [(distance[:, s], velocity[:, s]) for s in range(distance.shape[1])]
+        )
+        risk = self._core.most_dangerous(sensors)
         return BatchResult(
-            movement,
-            arm,
-            risk,
-            movement_c,
-            arm_c,
-            risk_c,
-            classify_array(movement_c, arm_c, risk_c),
-            classify_array(movement, arm, risk),
+            *self._core.estimate(inputs.fx_n, inputs.fy_n, inputs.fz_n, inputs.step_length_mm, risk)
         )
 
     def reset(self) -> None:
         """Clear the history windows to zeros (and the adaptive state)."""
-        self._movement.reset()
-        self._arm.reset()
-        self._risk.reset()
-        if self._adaptive is not None:
-            self._adaptive.reset()
+        self._core.reset()

@@ -6,36 +6,50 @@ over the raw (uncorrected) index values of the previous n samples. The history c
 samples, not seconds, as the paper does (n = 30 at 0.2 s is 6 s). Before n samples exist the
 missing values count as 0: the window starts as zeros, and a reset clears it to zeros.
 
-The window sum is taken oldest to newest, one addition at a time starting from 0.0, in both
-the scalar and the vectorised path, so the two give bit-identical results. (A running sum
-would be cheaper but drifts: after a window of exact zeros it would no longer be exactly 0,
-and an exact zero on M or A is meaningful on the behavior map.)
+:func:`equation2` and :func:`window_sum` are written once, for one sample or many (see
+``kind``), and so is :meth:`History.correct`: for one sample it sums the stored floats; for
+a chunk of consecutive samples (arrays) it sums, for sample ``k`` of the chunk, the view
+``k : k + n`` of the stored values followed by the chunk, so the n views shifted by one are
+added element by element. Either way the sum runs oldest to newest, one addition at a time
+from 0.0, so the two kinds give bit-identical results. (A running sum would be cheaper but
+drifts: after a window of exact zeros it would no longer be exactly 0, and an exact zero on M
+or A is meaningful on the behavior map.)
 """
 
 from __future__ import annotations
 
 import sys
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from functools import reduce
 from operator import add
+from typing import Generic
 
 import numpy as np
-import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from services.intention.kind import FloatArray, Kind, X
+
+# CPython up to 3.11 adds in ``sum`` one at a time from the start value, exactly like
+# ``reduce(add, ...)`` but 4x faster on floats; 3.12 switched ``sum`` over floats to compensated
+# summation, which would no longer match the sum over arrays, so there the reduce is used.
+if sys.version_info < (3, 12):
+
+    def window_sum(values: Iterable[X]) -> X:
+        """The values added one at a time, oldest first, from 0.0."""
+        total: X = sum(values, 0.0)  # type: ignore[arg-type]  # the stubs want start: X
+        return total
+
+else:
+
+    def window_sum(values: Iterable[X]) -> X:
+        """The values added one at a time, oldest first, from 0.0."""
+        total: X = reduce(add, values, 0.0)
+        return total
 
 
-def _sequential_sum_reduce(values: Iterable[float]) -> float:
-    return reduce(add, values, 0.0)
-
-
-# CPython up to 3.11 adds floats in ``sum`` one at a time from the start value, exactly like
-# the reduce above but 4x faster; 3.12 switched ``sum`` to compensated summation, which would
-# no longer match the vectorised path, so there the explicit reduce is used.
-_sequential_sum: Callable[[Iterable[float]], float] = (
-    (lambda values: sum(values, 0.0)) if sys.version_info < (3, 12) else _sequential_sum_reduce
-)
+def equation2(raw: X, gain_per_sample: float, past_sum: X) -> X:
+    """d' = d + G/n * (the sum of the previous n raw values)."""
+    return raw + gain_per_sample * past_sum
 
 
 class HistoryError(ValueError):
@@ -46,63 +60,29 @@ class HistoryLengthError(HistoryError):
     """A history length below 1."""
 
 
-def _check_length(length: int) -> None:
-    if length < 1:
-        raise HistoryLengthError(f"history length must be at least 1, got {length}")
+class History(Generic[X]):
+    """The last n raw values of one index, carried across samples (or chunks) of ``kind``."""
 
+    __slots__ = ("_kind", "_values", "gain_per_sample")
 
-class History:
-    """The last n raw values of one index, for the scalar path."""
-
-    __slots__ = ("_length", "_values", "gain_per_sample")
-
-    def __init__(self, length: int, gain: float) -> None:
-        _check_length(length)
-        self._length = length
+    def __init__(self, length: int, gain: float, kind: Kind[X]) -> None:
+        if length < 1:
+            raise HistoryLengthError(f"history length must be at least 1, got {length}")
         self.gain_per_sample = gain / length
         self._values: deque[float] = deque([0.0] * length, maxlen=length)
+        self._kind: Kind[X] = kind
 
-    def correct(self, raw: float) -> float:
-        """Equation (2) for the current raw value, then remember it."""
-        corrected = raw + self.gain_per_sample * _sequential_sum(self._values)
-        self._values.append(raw)
+    def correct(self, raw: X) -> X:
+        """Equation (2) for the current raw value (or chunk of them), then remember it."""
+        past, stored = self._kind.windows(self._values, raw)
+        corrected = equation2(raw, self.gain_per_sample, window_sum(past))
+        self._values.extend(stored)
         return corrected
 
     def reset(self) -> None:
         """Forget everything: the window is zeros again."""
-        self._values.extend([0.0] * self._length)
+        self._values.extend([0.0] * len(self._values))
 
     def window(self) -> FloatArray:
         """The stored raw values, oldest first."""
-        return np.fromiter(self._values, dtype=np.float64, count=self._length)
-
-
-class HistoryArray:
-    """The same window for the batch path; carries its state between chunks."""
-
-    __slots__ = ("_length", "_window", "gain_per_sample")
-
-    def __init__(self, length: int, gain: float) -> None:
-        _check_length(length)
-        self._length = length
-        self.gain_per_sample = gain / length
-        self._window = np.zeros(length, dtype=np.float64)
-
-    def correct(self, raw: FloatArray) -> FloatArray:
-        """Equation (2) for a chunk of consecutive raw values, then remember them."""
-        count = raw.shape[0]
-        extended = np.concatenate((self._window, raw))
-        total = np.zeros(count, dtype=np.float64)
-        for offset in range(self._length):
-            np.add(total, extended[offset : offset + count], out=total)
-        self._window = extended[count:].copy() if count else self._window
-        corrected: FloatArray = raw + self.gain_per_sample * total
-        return corrected
-
-    def reset(self) -> None:
-        """Forget everything: the window is zeros again."""
-        self._window = np.zeros(self._length, dtype=np.float64)
-
-    def window(self) -> FloatArray:
-        """The stored raw values, oldest first."""
-        return self._window.copy()
+        return np.fromiter(self._values, dtype=np.float64, count=len(self._values))

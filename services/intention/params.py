@@ -1,7 +1,7 @@
 """Parameters of the operating-intention estimator (paper sections 3.2 and 4).
 
 The paper's Figures 10–13 show the shapes of the antecedent membership functions but give no
-numbers, so the peaks below are this project's defaults (issue 3), editable in
+numbers, so the peaks below are this project's defaults, editable in
 ``config/estimator.yaml``. Every input uses a *shouldered triangular partition*: one label
 per peak, a triangle between neighbouring peaks, the first label 1 at or below the first
 peak and the last label 1 at or above the last peak. The labels of one input then sum to 1
@@ -16,8 +16,8 @@ Gains G_M, G_A, G_R and the history length n are those of equation (2); the pape
 are G_M = 1.2, G_A = 1.5, G_R = 1.0 and n = 30 (sections 4 and 5.1).
 
 ``method`` chooses what corrects the raw indices: ``paper`` is equation (2) with the fields
-above; ``adaptive`` is this project's change detector (``services.intention.adaptive``, issue
-8) with its own parameters under ``adaptive``. Counts are samples, as the paper's n is (at
+above; ``adaptive`` is this project's change detector (``services.intention.adaptive``)
+with its own parameters under ``adaptive``. Counts are samples, as the paper's n is (at
 the paper's 0.2 s period, 2 samples = 0.4 s).
 """
 
@@ -50,8 +50,8 @@ class AdaptiveParams(BaseModel):
         ge=1,
         le=1000,
         description=(
-            "Samples of a new raw behavior, with the held grip-force pattern gone, needed to "
-            "follow it (2 = 0.4 s at 5 Hz)"
+            "Consecutive samples of a new raw behavior, with the grip force turned towards the "
+            "new class's direction, needed to follow it (2 = 0.4 s at 5 Hz)"
         ),
     )
     burst_samples: int = Field(
@@ -74,21 +74,83 @@ class AdaptiveParams(BaseModel):
         gt=0,
         le=10,
         description=(
-            "The held pattern is gone when the (fx, fz) force is farther than this fraction "
-            "of the held pattern's magnitude from it"
+            "The force has turned towards the new class when (fx, |fz|) has moved perpendicular "
+            "to the held pattern's direction, towards the new class's, by more than this "
+            "fraction of the held pattern's magnitude"
         ),
     )
     depart_floor_n: float = Field(
         default=2.0,
         ge=0,
         le=100,
-        description="...or farther than this [N], whichever is larger (noise margin)",
+        description=(
+            "...and more than this [N] (also the magnitude below which no direction is held)"
+        ),
     )
     reference_rate: float = Field(
-        default=0.5,
+        default=0.25,
         gt=0,
         le=1,
         description="Per-sample weight of the exponential average tracking the held pattern",
+    )
+    noise_k: float = Field(
+        default=3.0,
+        ge=0,
+        le=100,
+        description=(
+            "A turn of the force towards the candidate's direction counts only beyond this "
+            "many estimated noise deviations (per axis) as well"
+        ),
+    )
+    noise_rate: float = Field(
+        default=0.05,
+        gt=0,
+        le=1,
+        description=(
+            "Per-sample weight of the exponential average estimating the force noise per axis "
+            "from successive differences of (fx, fz), each clipped at 3 estimated deviations"
+        ),
+    )
+    noise_init_n: float = Field(
+        default=0.5,
+        gt=0,
+        le=100,
+        description="Force noise per axis [N] assumed before the first sample",
+    )
+    noise_min_n: float = Field(
+        default=0.1,
+        gt=0,
+        le=100,
+        description="The noise estimate never falls below this [N] (the sensor's resolution)",
+    )
+    lead_samples: int = Field(
+        default=5,
+        ge=1,
+        le=1000,
+        description=(
+            "A switch after this many samples of the new raw class with the held pattern "
+            "(the feet leading the hand by 1 s at 5 Hz), followed within burst_samples by the "
+            "hand turning to the new class, marks an operator who re-steps before re-gripping; "
+            "from then on equation (2), computed alongside, decides on held-pattern samples"
+        ),
+    )
+    drift_z: float = Field(
+        default=3.0,
+        gt=0,
+        le=100,
+        description=(
+            "A slow turn is followed once the turn summed over the candidate's samples exceeds "
+            "this many noise deviations of that sum (noise * sqrt(samples))"
+        ),
+    )
+    drift_clip: float = Field(
+        default=2.0,
+        gt=0,
+        le=100,
+        description=(
+            "Each sample adds at most this many noise deviations to that sum, so a transient "
+            "(a jolt of the arm) cannot make a slow turn on its own"
+        ),
     )
 
 
@@ -143,7 +205,8 @@ class EstimatorParams(BaseModel):
         default="paper",
         description=(
             "'paper': equation (2); 'adaptive': the change detector of "
-            "services.intention.adaptive (gains, n and risk_history then unused)"
+            "services.intention.adaptive (risk_history then unused; the gains and n give "
+            "its equation-(2) fallback)"
         ),
     )
     adaptive: AdaptiveParams = Field(

@@ -9,23 +9,21 @@ Config:     config/intention.yaml; the estimator's parameters from ``estimator_f
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 
 from pydantic import Field
 
 from schemas.freshness import DEFAULT_CLOCK_TOLERANCE_S
-from schemas.messages import IntentionEstimate, MisoperationEpisode
 from schemas.topics import ESTIMATE, FORCE, MISOPERATION, OBSTACLE, STEP_LENGTH
-from services.common.bus import Bus, Publisher
+from services.common.bus import Bus
 from services.common.clock import now_ns
 from services.common.runner import main_for
 from services.common.settings import ConfigError, ServiceSettings, resolve_config_file
-from services.intention.estimator import EstimateResult, LiveEstimator
-from services.intention.estimator import MisoperationEpisode as Episode
-from services.intention.inputs import FreezeWatch, Gathered, gather
+from services.intention.estimator import LiveEstimator
+from services.intention.inputs import FreezeWatch, gather
 from services.intention.params import EstimatorParams, ParamsError, load_params
+from services.intention.wire import episode_message, estimate_message
 
 NAME = "intention"
 SUBSCRIBES = (FORCE, STEP_LENGTH, OBSTACLE)
@@ -65,44 +63,6 @@ def estimator_params(settings: IntentionSettings) -> EstimatorParams:
         raise ConfigError(str(exc)) from exc
 
 
-def _finite(value: float) -> float | None:
-    return value if math.isfinite(value) else None
-
-
-def to_message(
-    pub: Publisher[IntentionEstimate], result: EstimateResult, used: Gathered
-) -> IntentionEstimate:
-    return IntentionEstimate(
-        header=pub.header(result.stamp_ns),
-        movement=_finite(result.movement),
-        arm=_finite(result.arm),
-        risk=_finite(result.risk),
-        movement_corrected=_finite(result.movement_corrected),
-        arm_corrected=_finite(result.arm_corrected),
-        risk_corrected=_finite(result.risk_corrected),
-        behavior=result.behavior,
-        raw_behavior=result.raw_behavior,
-        stale=result.stale,
-        stale_reason=used.stale_reason,
-        force_stamp_ns=used.force_stamp_ns,
-        step_length_stamp_ns=used.step_length_stamp_ns,
-        obstacle_stamp_ns=used.obstacle_stamp_ns,
-        oldest_input_age_s=used.oldest_input_age_s,
-    )
-
-
-def episode_message(pub: Publisher[MisoperationEpisode], ep: Episode) -> MisoperationEpisode:
-    return MisoperationEpisode(
-        header=pub.header(ep.end_ns),
-        start_stamp_ns=ep.start_ns,
-        end_stamp_ns=ep.end_ns,
-        duration_s=ep.duration_s,
-        raw_behavior=ep.raw_behavior,
-        kept_behavior=ep.kept_behavior,
-        samples=ep.samples,
-    )
-
-
 def serve(settings: IntentionSettings, bus: Bus, stop: threading.Event) -> None:
     estimator = LiveEstimator(estimator_params(settings))
     forces, steps, obstacles = (bus.subscribe(t) for t in SUBSCRIBES)
@@ -127,9 +87,9 @@ def serve(settings: IntentionSettings, bus: Bus, stop: threading.Event) -> None:
             clock_tolerance_s=settings.clock_tolerance_s,
         )
         result = estimator.step(used.inputs, now)
-        estimates.put(to_message(estimates, result, used))
+        estimates.put(estimate_message(estimates.header(result.stamp_ns), result, used))
         if result.episode is not None:
-            episodes.put(episode_message(episodes, result.episode))
+            episodes.put(episode_message(episodes.header(result.episode.end_ns), result.episode))
         next_s = max(next_s + period_s, time.monotonic() - period_s)  # no catch-up bursts
         stop.wait(max(0.0, next_s - time.monotonic()))
 

@@ -1,1 +1,1 @@
-"""Leader force sensor: Leptrino 6-axis F/T codec, host-side processing, driver and simulator."""
+"""Leader force sensor: Leptrino 6-axis F/T codec, host-side processing and driver."""

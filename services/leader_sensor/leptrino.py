@@ -1,7 +1,7 @@
 """Sans-IO codec for the Leptrino 6-axis force/torque sensor serial protocol (bytes in, frames out).
 
 Protocol (Leptrino "通信フォーマット仕様書" Ver1.13, SPEC113 §2–7, as summarised in
-``shared/reference/hardware.md`` §1):
+``docs/sources.md`` §1):
 
 * Frame on the wire: ``DLE STX <body, DLE-stuffed> DLE ETX <BCC>`` with DLE = 0x10,
   STX = 0x02, ETX = 0x03. A body byte 0x10 is sent twice (``10 10``). ``DLE NAK`` (``10 15``)

@@ -1,6 +1,6 @@
 """Sans-IO start-up and streaming state machine for a Leptrino sensor (h11-style: no I/O here).
 
-Start-up sequence (hardware.md §1.8, following KATAYAMA and aky-u):
+Start-up sequence (docs/sources.md §1.8, following the katayama-ki and aky-u drivers):
 
 1. ``STOPPING``: send STOP (0x33) and discard input until the line has been quiet for
    ``drain_quiet_s`` — the sensor may still be streaming from an earlier run, and stale data
@@ -237,21 +237,3 @@ class SensorSession:
         if isinstance(reply, lp.Ack):
             return reply.cmd == lp.Command.START
         return isinstance(reply, lp.DataFrame) and reply.cmd == lp.Command.START
-
-
-@dataclass(slots=True)
-class Backoff:
-    """Exponential reconnect delay: ``initial_s``, doubling to ``max_s``; reset on success."""
-
-    initial_s: float = 0.2
-    max_s: float = 5.0
-    _next_s: float = 0.0
-
-    def next_delay(self) -> float:
-        """The delay before the next attempt [s]."""
-        self._next_s = self.initial_s if self._next_s == 0.0 else min(self.max_s, self._next_s * 2)
-        return self._next_s
-
-    def reset(self) -> None:
-        """Forget past failures (call once a connection is streaming)."""
-        self._next_s = 0.0

@@ -75,15 +75,13 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from schemas.freshness import DEFAULT_CLOCK_TOLERANCE_S, Freshness
+from schemas.messages import Behavior
 
 SensorPosition = Literal["front", "back", "left", "right"]
 Outrigger = Literal["retract", "deploy"]
 EMERGENCY_REASONS = ("stop", "estimate_stale", "ttc_stop")
 
 _NS_PER_S = 1_000_000_000
-_BEHAVIORS = frozenset(
-    {"move", "avoid_during_movement", "operate_arm", "avoid_during_arm_operation", "stop"}
-)
 
 
 class MotionError(ValueError):
@@ -134,7 +132,8 @@ class MotionParams(BaseModel):
         default=0.6, gt=0, description="A sensor closer than this blocks motion toward it [m]"
     )
     keep_out_m: float = Field(
-        default=0.15, ge=0,
+        default=0.15,
+        ge=0,
         description="In every driving behavior, a sensor closer than this blocks motion "
         "toward it [m]",
     )
@@ -230,7 +229,7 @@ class MotionSetpoint:
     lift_mps: float
     arm_mps: float
     outrigger: Outrigger
-    behavior: str
+    behavior: Behavior
     stamp_ns: int
     deadline_ns: int
     estimate_stale: bool
@@ -244,7 +243,15 @@ class MotionSetpoint:
     @property
     def emergency(self) -> bool:
         """True when the set-point was braked as an emergency (stop, stale, TTC)."""
-        return self.behavior == "stop" or self.estimate_stale or self.ttc_stop
+        return self.behavior is Behavior.STOP or self.estimate_stale or self.ttc_stop
+
+    @property
+    def emergency_stop(self) -> bool:
+        """True when the firmware is asked for a hard stop: a stale estimate or a TTC stop.
+
+        A plain ``stop`` behavior is not one: it brakes on the emergency ramp only.
+        """
+        return self.estimate_stale or self.ttc_stop
 
 
 @dataclass(frozen=True, slots=True)
@@ -330,10 +337,12 @@ def _drive_targets(force: ForceView | None, p: MotionParams) -> _Targets:
     if force is None:
         return _Targets()
     return _Targets(
-        forward_mps=shape_force(force.fx_n, p.dead_band_n, p.forward_gain_mps_per_n,
-                                p.max_forward_mps),
-        turn_radps=shape_force(force.fy_n, p.dead_band_n, p.turn_gain_radps_per_n,
-                               p.max_turn_radps),
+        forward_mps=shape_force(
+            force.fx_n, p.dead_band_n, p.forward_gain_mps_per_n, p.max_forward_mps
+        ),
+        turn_radps=shape_force(
+            force.fy_n, p.dead_band_n, p.turn_gain_radps_per_n, p.max_turn_radps
+        ),
     )
 
 
@@ -364,10 +373,10 @@ def _avoid(targets: _Targets, scale: float, blocked: tuple[SensorPosition, ...])
     return _Targets(forward_mps=v, turn_radps=w)
 
 
-def _outrigger_wanted(behavior: str, current: Outrigger) -> Outrigger:
-    if behavior in ("operate_arm", "avoid_during_arm_operation"):
+def _outrigger_wanted(behavior: Behavior, current: Outrigger) -> Outrigger:
+    if behavior in (Behavior.OPERATE_ARM, Behavior.AVOID_DURING_ARM_OPERATION):
         return "deploy"
-    if behavior in ("move", "avoid_during_movement"):
+    if behavior in (Behavior.MOVE, Behavior.AVOID_DURING_MOVEMENT):
         return "retract"
     return current
 
@@ -416,9 +425,16 @@ def _dt_s(state: GeneratorState, now_ns: int, p: MotionParams) -> float:
     return min(max(now_ns - state.last_ns, 0) / _NS_PER_S, p.max_step_s)
 
 
+def _behavior(name: str) -> Behavior:
+    try:
+        return Behavior(name)
+    except ValueError:
+        raise UnknownBehaviorError(f"unknown behavior {name!r}") from None
+
+
 @dataclass(frozen=True, slots=True)
 class _Plan:
-    behavior: str
+    behavior: Behavior
     targets: _Targets
     emergency: bool
     stale: bool
@@ -436,30 +452,29 @@ def _plan(
     p: MotionParams,
 ) -> _Plan:
     stale = estimate is None or not _age_ok(estimate.stamp_ns, now_ns, p.estimate_max_age_s, p)
-    behavior = "stop" if estimate is None or stale else estimate.behavior
-    if behavior not in _BEHAVIORS:
-        raise UnknownBehaviorError(f"unknown behavior {behavior!r}")
+    behavior = Behavior.STOP if estimate is None or stale else _behavior(estimate.behavior)
     force = _fresh_force(force, now_ns, p)
     obstacles = _fresh_obstacles(obstacles, now_ns, p)
     ttc = min_time_to_collision_s(obstacles)
-    drives = behavior in ("move", "avoid_during_movement")
+    drives = behavior in (Behavior.MOVE, Behavior.AVOID_DURING_MOVEMENT)
     ttc_stop = drives and ttc is not None and ttc < p.ttc_stop_s
     blocked = blocked_sensors(obstacles, p.risk_distance_m)
     scale = 1.0
     targets = _Targets()
-    if behavior == "move":
+    if behavior is Behavior.MOVE:
         targets = _avoid(_drive_targets(force, p), 1.0, blocked_sensors(obstacles, p.keep_out_m))
-    elif behavior == "avoid_during_movement":
+    elif behavior is Behavior.AVOID_DURING_MOVEMENT:
         scale = risk_scale(estimate.risk if estimate is not None else 1.0, p)
         # Without fresh obstacle data there is nothing to steer away from: hold the wheels.
-        targets = _Targets() if obstacles is None else _avoid(_drive_targets(force, p),
-                                                               scale, blocked)
-    elif behavior == "operate_arm":
+        targets = (
+            _Targets() if obstacles is None else _avoid(_drive_targets(force, p), scale, blocked)
+        )
+    elif behavior is Behavior.OPERATE_ARM:
         targets = _arm_targets(force, p)
-    elif behavior == "avoid_during_arm_operation":
+    elif behavior is Behavior.AVOID_DURING_ARM_OPERATION:
         arm = _arm_targets(force, p)
         targets = _Targets(arm_mps=min(arm.arm_mps, 0.0))
-    emergency = behavior == "stop" or ttc_stop
+    emergency = behavior is Behavior.STOP or ttc_stop
     return _Plan(behavior, targets, emergency, stale, ttc_stop, ttc, blocked, scale)
 
 
@@ -468,8 +483,10 @@ def _interlock(
 ) -> tuple[_Targets, bool, bool]:
     """Hold the arm until deployed and the wheels until retracted."""
     arm_locked = state.outrigger == "deploy" and not reached and targets.arm_mps != 0.0
-    wheels_locked = state.outrigger == "retract" and not reached and (
-        targets.forward_mps != 0.0 or targets.turn_radps != 0.0
+    wheels_locked = (
+        state.outrigger == "retract"
+        and not reached
+        and (targets.forward_mps != 0.0 or targets.turn_radps != 0.0)
     )
     if arm_locked:
         targets = replace(targets, arm_mps=0.0)

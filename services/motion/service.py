@@ -19,7 +19,6 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from typing import cast
 
 from pydantic import Field
 
@@ -58,7 +57,7 @@ class MotionSettings(ServiceSettings):
 def estimate_view(msg: IntentionEstimate) -> gen.EstimateView:
     """The generator's view of an estimate; the corrected risk when there is one."""
     risk = msg.risk_corrected if msg.risk_corrected is not None else msg.risk
-    behavior = "stop" if msg.stale else msg.behavior
+    behavior = Behavior.STOP if msg.stale else msg.behavior
     return gen.EstimateView(behavior, 0.0 if risk is None else risk, msg.header.stamp_ns)
 
 
@@ -71,8 +70,7 @@ def force_view(msg: ForceSample) -> gen.ForceView | None:
 
 def obstacles_view(msg: ObstacleState) -> gen.ObstaclesView:
     sensors = tuple(
-        gen.SensorObstacle(s.position, s.distance_m, s.approach_velocity_mps)
-        for s in msg.sensors
+        gen.SensorObstacle(s.position, s.distance_m, s.approach_velocity_mps) for s in msg.sensors
     )
     return gen.ObstaclesView(sensors, msg.header.stamp_ns)
 
@@ -84,8 +82,9 @@ def outriggers_report(msg: FollowerState | None, now: int, max_age_s: float) -> 
     return msg.outriggers_deployed
 
 
-def to_command(sp: gen.MotionSetpoint, pub: Publisher[MotionCommand],
-               estimate_seq: int | None) -> MotionCommand:
+def to_command(
+    sp: gen.MotionSetpoint, pub: Publisher[MotionCommand], estimate_seq: int | None
+) -> MotionCommand:
     return MotionCommand(
         header=pub.header(stamp_ns=sp.stamp_ns),
         left_wheel_mps=sp.left_mps,
@@ -93,11 +92,10 @@ def to_command(sp: gen.MotionSetpoint, pub: Publisher[MotionCommand],
         lift_mps=sp.lift_mps,
         arm_mps=sp.arm_mps,
         outrigger=sp.outrigger,
-        # The generator raises UnknownBehaviorError on any other name.
-        behavior=cast(Behavior, sp.behavior),
+        behavior=sp.behavior,
         deadline_ns=sp.deadline_ns,
         estimate_seq=estimate_seq,
-        emergency_stop=sp.estimate_stale or sp.ttc_stop,
+        emergency_stop=sp.emergency_stop,
     )
 
 
@@ -110,8 +108,9 @@ class _Inputs:
         self.obstacles: Inbox[ObstacleState] = bus.subscribe(OBSTACLE, capacity=16)
         self.states: Inbox[FollowerState] = bus.subscribe(FOLLOWER_STATE, capacity=16)
 
-    def step(self, state: gen.GeneratorState, now: int, settings: MotionSettings
-             ) -> tuple[gen.GeneratorState, gen.MotionSetpoint, int | None]:
+    def step(
+        self, state: gen.GeneratorState, now: int, settings: MotionSettings
+    ) -> tuple[gen.GeneratorState, gen.MotionSetpoint, int | None]:
         est, force = self.estimates.latest(), self.forces.latest()
         obs, follower = self.obstacles.latest(), self.states.latest()
         state, sp = gen.step(
@@ -121,8 +120,9 @@ class _Inputs:
             None if obs is None else obstacles_view(obs.msg),
             now,
             settings.params,
-            outriggers_report(None if follower is None else follower.msg, now,
-                              settings.follower_state_max_age_s),
+            outriggers_report(
+                None if follower is None else follower.msg, now, settings.follower_state_max_age_s
+            ),
         )
         return state, sp, None if est is None else est.msg.header.seq
 

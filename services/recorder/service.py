@@ -2,7 +2,7 @@
 
 Subscribes: ``lfr/<robot_id>/**`` (``keys`` setting), raw — payload bytes, key, and the schema
 name carried in the Zenoh encoding ``application/json;<SchemaName>``. Publishes: nothing.
-Writes: MCAP files through :class:`~services.recorder.sink.McapSink` (channel per key, JSON
+Writes: MCAP files through :class:`~mcapkit.sink.McapSink` (channel per key, JSON
 Schema from the registered pydantic model, log time = receive time, publish time and sequence
 from the message header). Metadata: ``lfr`` (version, profile, robot id), ``config/recorder``
 (its effective settings) and ``config/<name>`` for every YAML file in the config directory.
@@ -20,13 +20,13 @@ from pathlib import Path
 import yaml
 from pydantic import Field
 
+from mcapkit.sink import McapSink, SchemaSpec, SinkParams
+from mcapkit.wire import flatten, schema_name, stamp
 from schemas.topics import topic_by_schema
 from services.common.bus import Bus, RawSample
 from services.common.clock import now_ns
 from services.common.runner import main_for
 from services.common.settings import ServiceSettings, default_config_path
-from services.recorder.sink import McapSink, SchemaSpec, SinkParams
-from services.recorder.wire import flatten, schema_name, stamp
 
 NAME = "recorder"
 SUBSCRIBES = ("lfr/<robot_id>/**",)
@@ -109,8 +109,9 @@ def _record(sink: McapSink, schemas: _Schemas, raw: RawSample) -> bool:
 
 
 def serve(settings: RecorderSettings, bus: Bus, stop: threading.Event) -> None:
-    inbox = bus.subscribe_raw(f"lfr/{settings.robot_id}/{settings.keys}",
-                              capacity=settings.inbox_capacity)
+    inbox = bus.subscribe_raw(
+        f"lfr/{settings.robot_id}/{settings.keys}", capacity=settings.inbox_capacity
+    )
     sink = McapSink(settings.sink, metadata(settings))
     schemas, unstamped = _Schemas(), 0
     try:
@@ -125,7 +126,11 @@ def serve(settings: RecorderSettings, bus: Bus, stop: threading.Event) -> None:
         sink.close()
         log.info(
             "recorded %d messages in %d files (received %d, dropped %d, without header %d)",
-            sink.stats.messages, len(sink.stats.files), inbox.received, inbox.dropped, unstamped,
+            sink.stats.messages,
+            len(sink.stats.files),
+            inbox.received,
+            inbox.dropped,
+            unstamped,
         )
 
 

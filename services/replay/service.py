@@ -4,7 +4,8 @@ Subscribes: nothing. Publishes: every selected recorded key (re-keyed to
 ``lfr/<target_robot_id>/…`` when set), payload bytes unchanged, encoding
 ``application/json;<SchemaName>`` from the channel's schema. Reads: one MCAP file (indexed; recover
 a crashed one first). Config: config/replay.yaml; ``lfr replay`` fills the same settings from its
-command line. Pacing comes from :mod:`services.replay.source`; this shell only sleeps and puts.
+command line. Pacing comes from :mod:`services.replay.source`, restamping from
+:mod:`mcapkit.restamp`; this shell only sleeps and puts.
 """
 
 from __future__ import annotations
@@ -12,26 +13,28 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 from pydantic import Field
 
+from mcapkit.check import why_unreadable
+from mcapkit.reader import ReaderError
+from mcapkit.restamp import restamp
 from services.common.bus import Bus
 from services.common.clock import now_ns
 from services.common.runner import DeviceUnavailable, main_for
 from services.common.settings import ServiceSettings
 from services.replay.source import (
     Pacing,
-    RecordedMessage,
+    Progress,
+    ProgressCallback,
     Selection,
     SourceError,
-    Window,
-    iter_recording,
-    restamp,
+    encoding_of,
+    opener,
     schedule,
-    window,
+    span_of,
+    stamp_shift_ns,
 )
 
 NAME = "replay"
@@ -58,22 +61,10 @@ class ReplaySettings(ServiceSettings):
     )
     restamp: bool = Field(
         default=True,
-        description="Move the payloads' time stamps to the replay time, so live services "
-        "take them as fresh (false: publish the recorded bytes as they are)",
+        description="Move the payloads' time stamps by one offset per run (the replay's start "
+        "minus the first replayed log time), so live services take them as fresh and their "
+        "spacing is as recorded at any rate (false: publish the recorded bytes as they are)",
     )
-
-
-@dataclass
-class Progress:
-    """Where a replay is: messages sent, recording time covered, loop iteration."""
-
-    sent: int
-    offset_ns: int
-    period_ns: int
-    iteration: int
-
-
-ProgressCallback = Callable[[Progress], None]
 
 
 def selection_of(settings: ReplaySettings) -> Selection:
@@ -83,23 +74,6 @@ def selection_of(settings: ReplaySettings) -> Selection:
         duration_ns=None if settings.duration_s is None else round(settings.duration_s * 1e9),
         robot_id=settings.target_robot_id,
     )
-
-
-def _encoding(message: RecordedMessage) -> str:
-    return f"application/json;{message.schema_name}" if message.schema_name else "application/json"
-
-
-def _messages(path: Path, selection: Selection) -> Callable[[], Iterator[RecordedMessage]]:
-    def open_once() -> Iterator[RecordedMessage]:
-        with path.open("rb") as stream:
-            yield from iter_recording(stream, selection)
-
-    return open_once
-
-
-def _span(path: Path, selection: Selection) -> Window:
-    with path.open("rb") as stream:
-        return window(stream, selection)
 
 
 def play(
@@ -112,10 +86,11 @@ def play(
     if settings.file is None:
         raise ValueError("replay needs a file")
     selection = selection_of(settings)
-    span = _span(settings.file, selection)
+    span = span_of(settings.file, selection)
     pacing = Pacing(rate=settings.rate, loop=settings.loop)
     start_s, last_report_s, sent = time.monotonic(), 0.0, 0
-    for item in schedule(_messages(settings.file, selection), pacing, span.period_ns):
+    run_shift_ns = now_ns() - span.start_ns  # the replay's start minus the first log time
+    for item in schedule(opener(settings.file, selection), pacing, span.period_ns):
         wait_s = start_s + item.due_ns / 1e9 - time.monotonic()
         if wait_s > MIN_SLEEP_S and stop.wait(wait_s):
             break
@@ -123,9 +98,9 @@ def play(
             break
         payload = item.message.payload
         if settings.restamp:
-            # Keep each message as old, relative to now, as it was when it was recorded.
-            payload = restamp(payload, now_ns() - item.message.log_time_ns)
-        bus.put_raw(item.message.key, payload, _encoding(item.message), block=True)
+            shift_ns = stamp_shift_ns(run_shift_ns, item.iteration, span.period_ns)
+            payload = restamp(payload, shift_ns)
+        bus.put_raw(item.message.key, payload, encoding_of(item.message), block=True)
         sent += 1
         now_s = time.monotonic()
         if progress is not None and now_s - last_report_s >= PROGRESS_PERIOD_S:
@@ -141,6 +116,8 @@ def serve(settings: ReplaySettings, bus: Bus, stop: threading.Event) -> None:
         raise DeviceUnavailable(f"no recording to replay at {settings.file}")
     try:
         sent = play(settings, bus, stop)
+    except ReaderError as error:
+        raise DeviceUnavailable(why_unreadable(settings.file)) from error
     except SourceError as error:
         raise DeviceUnavailable(f"{settings.file}: {error}") from error
     log.info("replayed %d messages from %s", sent, settings.file)

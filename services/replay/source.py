@@ -14,38 +14,30 @@ the replay) ``(k * period_ns + offset_ns_i) / rate``, where ``offset_ns_i`` is i
 the window start and ``period_ns`` is the window length; ``rate=None`` means as fast as possible
 (everything due at 0). Sleeping until then is the shell's job.
 
-The source reads an indexed file: a crashed one (no summary) is refused with a pointer to
-``lfr recordings check FILE --recover OUT``. It takes an open binary stream; it never opens files.
+The source reads an indexed file through :mod:`mcapkit.reader`: a crashed one (no summary) is
+refused with a pointer to ``lfr recordings check FILE --recover OUT``. It takes an open binary
+stream; it never opens files.
 """
 
 from __future__ import annotations
 
-import itertools
-import json
 import re
-import struct
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 from typing import IO, NamedTuple
 
-from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
-from mcap.records import Chunk, ChunkIndex, Message
-from mcap.stream_reader import breakup_chunk
 from mcap.summary import Summary
+
+from mcapkit.reader import NotIndexedError, iter_messages, read_summary
 
 _ROBOT_KEY = re.compile(r"^lfr/[^/]+/")
 _ROBOT_ID = re.compile(r"^[a-z0-9_]+$")
 
 
 class SourceError(Exception):
-    """Base of every error raised by the replay source."""
-
-
-class NotIndexedError(SourceError):
-    """The recording has no summary (a crashed recorder): recover it first."""
+    """Base of the selection errors of the replay source (reading raises ``ReaderError``)."""
 
 
 class BadPatternError(SourceError):
@@ -54,6 +46,15 @@ class BadPatternError(SourceError):
 
 class BadSelectionError(SourceError):
     """A robot id, offset, duration or rate that cannot be used."""
+
+
+class StartPastEndError(BadSelectionError):
+    """A start offset beyond the recording's last message."""
+
+    def __init__(self, start_s: float, length_s: float) -> None:
+        super().__init__(f"start {start_s:g} s is past the end of the recording ({length_s:.1f} s)")
+        self.start_s = start_s
+        self.length_s = length_s
 
 
 def _check_pattern(pattern: str) -> tuple[str, ...]:
@@ -83,6 +84,14 @@ def _chunks_match(pattern: tuple[str, ...], key: tuple[str, ...]) -> bool:
     return (head == "*" or head == key[0]) and _chunks_match(rest, key[1:])
 
 
+def absolute_pattern(pattern: str) -> str:
+    """A pattern as given when it starts with ``lfr/`` or ``**``, else under any robot:
+    ``leader/force`` is ``lfr/*/leader/force``, as ``lfr watch`` reads a relative key."""
+    if pattern.startswith(("lfr/", "**")):
+        return pattern
+    return f"lfr/*/{pattern}"
+
+
 def rewrite_robot(key: str, robot_id: str | None) -> str:
     """``lfr/<old>/<rest>`` → ``lfr/<robot_id>/<rest>``; unchanged when ``robot_id`` is None."""
     if robot_id is None:
@@ -94,7 +103,8 @@ def rewrite_robot(key: str, robot_id: str | None) -> str:
 
 @dataclass(frozen=True)
 class Selection:
-    """What to replay: key patterns (empty: all), a start offset and a duration [ns]."""
+    """What to replay: key patterns (empty: all; relative ones under any robot, see
+    :func:`absolute_pattern`), a start offset and a duration [ns]."""
 
     patterns: tuple[str, ...] = ()
     start_offset_ns: int = 0
@@ -104,6 +114,8 @@ class Selection:
     def __post_init__(self) -> None:
         for pattern in self.patterns:
             _check_pattern(pattern)
+        # Frozen: the absolute form replaces the given one once, here.
+        object.__setattr__(self, "patterns", tuple(absolute_pattern(p) for p in self.patterns))
         if self.start_offset_ns < 0:
             raise BadSelectionError("start offset must be ≥ 0")
         if self.duration_ns is not None and self.duration_ns <= 0:
@@ -139,22 +151,21 @@ class RecordedMessage(NamedTuple):
 
 
 def _summary(stream: IO[bytes]) -> Summary:
-    try:
-        summary = make_reader(stream).get_summary()
-    except (McapError, OSError, ValueError) as error:
-        raise NotIndexedError(
-            f"recording is not indexed ({error}); run `lfr recordings check FILE --recover OUT`"
-        ) from error
-    if summary is None or summary.statistics is None:
+    summary = read_summary(stream)
+    if summary.statistics is None:
         raise NotIndexedError("recording has no summary statistics; recover it first")
     return summary
 
 
 def window(stream: IO[bytes], selection: Selection) -> Window:
-    """The log-time window ``selection`` covers in the recording on ``stream``."""
+    """The log-time window ``selection`` covers in the recording on ``stream``; raises
+    :class:`StartPastEndError` when the start offset is beyond the last message."""
     stats = _summary(stream).statistics
     assert stats is not None  # _summary guarantees it
     start_ns = stats.message_start_time + selection.start_offset_ns
+    if stats.message_count and start_ns > stats.message_end_time:
+        length_ns = stats.message_end_time - stats.message_start_time
+        raise StartPastEndError(selection.start_offset_ns / 1e9, length_ns / 1e9)
     last_end_ns = max(start_ns, stats.message_end_time + 1)
     if selection.duration_ns is None:
         return Window(start_ns, last_end_ns)
@@ -174,67 +185,37 @@ def iter_recording(stream: IO[bytes], selection: Selection) -> Iterator[Recorded
         channel_id: _schema_name(summary, channel.schema_id)
         for channel_id, channel in summary.channels.items()
     }
-    for message in _messages_in_log_order(stream, summary, span):
-        key = keys.get(message.channel_id)
-        if key is None:
-            continue
+    messages = iter_messages(stream, summary, keys.keys(), span.start_ns, span.end_ns)
+    for log_ns, channel_id, publish_ns, sequence, data in messages:
         yield RecordedMessage(
-            key,
-            message.data,
-            schema_names[message.channel_id],
-            message.log_time,
-            message.publish_time,
-            message.sequence,
-            message.log_time - span.start_ns,
+            keys[channel_id],
+            data,
+            schema_names[channel_id],
+            log_ns,
+            publish_ns,
+            sequence,
+            log_ns - span.start_ns,
         )
+
+
+def recorded_keys(stream: IO[bytes]) -> tuple[str, ...]:
+    """Every key (channel topic) of the recording on ``stream``, sorted."""
+    return tuple(sorted({channel.topic for channel in _summary(stream).channels.values()}))
+
+
+def stamp_shift_ns(run_shift_ns: int, iteration: int, period_ns: int) -> int:
+    """How far restamping moves a message's stamps: one offset for the whole run (the replay's
+    start minus the window's first log time), plus one window length per completed loop pass.
+
+    One offset, not each message's own (now - log time), so the stamps keep their recorded
+    spacing at any rate while the pacing follows the rate, and rise from one pass to the next.
+    """
+    return run_shift_ns + iteration * period_ns
 
 
 def _schema_name(summary: Summary, schema_id: int) -> str:
     schema = summary.schemas.get(schema_id)
     return "" if schema is None else schema.name
-
-
-def _messages_in_log_order(stream: IO[bytes], summary: Summary, span: Window) -> Iterator[Message]:
-    """Messages in ``span``, in log-time order (ties in file order).
-
-    The recorder writes chunks whose log-time ranges follow one another, so sorting each chunk
-    on its own gives the global order; that is several times faster than the library's
-    merge of every message through a Python-level heap. Overlapping chunks (another writer)
-    fall back to that merge.
-    """
-    chunks = sorted(
-        (c for c in summary.chunk_indexes
-         if c.message_end_time >= span.start_ns and c.message_start_time < span.end_ns),
-        key=lambda c: (c.message_start_time, c.chunk_start_offset),
-    )
-    if any(b.message_start_time < a.message_end_time for a, b in itertools.pairwise(chunks)):
-        reader = make_reader(stream)
-        for _schema, _channel, message in reader.iter_messages(
-            log_time_order=True, starting_at=span.start_ns, ending_before=span.end_ns
-        ):
-            yield message
-        return
-    for index in chunks:
-        yield from _chunk_in_log_order(stream, index, span)
-
-
-def _chunk_in_log_order(stream: IO[bytes], index: ChunkIndex, span: Window) -> list[Message]:
-    # Skip the chunk record's opcode (1 B) and length (8 B), as mcap's SeekingReader does.
-    stream.seek(index.chunk_start_offset + 1 + 8)
-    try:
-        records = breakup_chunk(Chunk.read(ReadDataStream(stream)))
-    except (McapError, ValueError, struct.error) as error:
-        raise NotIndexedError(f"chunk at byte {index.chunk_start_offset}: {error}") from error
-    messages = [
-        r for r in records
-        if isinstance(r, Message) and span.start_ns <= r.log_time < span.end_ns
-    ]
-    messages.sort(key=_log_time)  # stable: equal times stay in file order
-    return messages
-
-
-def _log_time(message: Message) -> int:
-    return message.log_time
 
 
 @dataclass(frozen=True)
@@ -285,30 +266,35 @@ def schedule(
         iteration += 1
 
 
-def restamp(payload: bytes, shift_ns: int) -> bytes:
-    """The payload with its time stamps moved ``shift_ns`` later.
+@dataclass
+class Progress:
+    """Where a replay is: messages sent, recording time covered, loop iteration."""
 
-    Live consumers judge inputs by their age, so a recording replayed into a live pipeline
-    must carry stamps of now: ``header.stamp_ns`` and every top-level ``*_stamp_ns`` and
-    ``deadline_ns`` integer move together, keeping their recorded spacing. A payload that is
-    not a JSON object (the recorder keeps malformed ones) passes through unchanged.
-    """
-    try:
-        message = json.loads(payload)
-    except (ValueError, RecursionError):
-        return payload
-    if not isinstance(message, dict):
-        return payload
-    header = message.get("header")
-    if isinstance(header, dict):
-        _shift(header, "stamp_ns", shift_ns)
-    for name in [k for k in message if k.endswith("_stamp_ns") or k == "deadline_ns"]:
-        _shift(message, name, shift_ns)
-    return json.dumps(message, separators=(",", ":")).encode()
+    sent: int
+    offset_ns: int
+    period_ns: int
+    iteration: int
 
 
-def _shift(record: dict[str, object], name: str, shift_ns: int) -> None:
-    value = record.get(name)
-    if isinstance(value, int) and not isinstance(value, bool):
-        record[name] = value + shift_ns
+ProgressCallback = Callable[[Progress], None]
 
+
+def encoding_of(message: RecordedMessage) -> str:
+    """The zenoh encoding a replayed payload is put with: JSON with its schema's name."""
+    return f"application/json;{message.schema_name}" if message.schema_name else "application/json"
+
+
+def opener(path: Path, selection: Selection) -> Callable[[], Iterator[RecordedMessage]]:
+    """A fresh pass over the file's selection per call (one per loop iteration)."""
+
+    def open_once() -> Iterator[RecordedMessage]:
+        with path.open("rb") as stream:
+            yield from iter_recording(stream, selection)
+
+    return open_once
+
+
+def span_of(path: Path, selection: Selection) -> Window:
+    """The selection's time window in the file at ``path``."""
+    with path.open("rb") as stream:
+        return window(stream, selection)

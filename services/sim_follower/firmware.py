@@ -243,10 +243,18 @@ class Firmware:
         if len(readings) != 4:
             raise FirmwareError(f"need four range readings, got {len(readings)}")
         frame = TelemetryFrame(
-            ranges_mm=(readings[0].range_mm, readings[1].range_mm,
-                       readings[2].range_mm, readings[3].range_mm),
-            range_status=(readings[0].status, readings[1].status,
-                          readings[2].status, readings[3].status),
+            ranges_mm=(
+                readings[0].range_mm,
+                readings[1].range_mm,
+                readings[2].range_mm,
+                readings[3].range_mm,
+            ),
+            range_status=(
+                readings[0].status,
+                readings[1].status,
+                readings[2].status,
+                readings[3].status,
+            ),
             left_wheel_mm_s=robot.left_mps * 1000.0,
             right_wheel_mm_s=robot.right_mps * 1000.0,
             lift_position_mm=robot.lift_m * 1000.0,
@@ -255,7 +263,7 @@ class Firmware:
             faults=self.faults(now_ns, robot),
             uptime_ms=((now_ns - self.boot_ns) // 1_000_000) & 0xFFFF_FFFF,
             last_command_seq=self.last_command_seq,
-        )  # fmt: skip
+        )
         self._rejected_reported = self.rejected_total
         # Next slot strictly after now: a late caller skips missed slots instead of bursting.
         elapsed_ns = now_ns - self.boot_ns

@@ -3,7 +3,7 @@
 Locomotion (paper Table 1: 200 mm wide x 250 mm deep)
     Two driven wheels on the sides, track ``track_m`` = 0.200 m. Each wheel's speed follows
     its target at most ``wheel_accel_mps2`` per second (the stepper driver's ACC/DEC ramp) and
-    is clipped to ``max_wheel_mps``. A hard stop (the L6470 HardStop, reference/hardware.md
+    is clipped to ``max_wheel_mps``. A hard stop (the L6470 HardStop, docs/sources.md
     §3: "stops motor immediately") sets both to 0 in the same step. Over a step dt, with
     v = (l + r) / 2 and w = (r - l) / track, the pose follows the exact arc:
     heading' = heading + w dt, x' = x + v dt cos(heading + w dt / 2) * sinc(w dt / 2), likewise y.

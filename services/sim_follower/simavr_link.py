@@ -169,9 +169,22 @@ def _status(p: bytes) -> Status:
     pink, xshut, cs, _pad = p[off : off + 4]
     last_feed = int.from_bytes(p[off + 4 : off + 12], "little")
     return Status(
-        cycle, fed, dropped, tx, boots, bool(flags & 1), bool(flags & 2), wdr_n, wdr_gap,
-        tuple(drivers), tuple(tofs), pink, xshut, cs, last_feed,
-    )  # fmt: skip
+        cycle,
+        fed,
+        dropped,
+        tx,
+        boots,
+        bool(flags & 1),
+        bool(flags & 2),
+        wdr_n,
+        wdr_gap,
+        tuple(drivers),
+        tuple(tofs),
+        pink,
+        xshut,
+        cs,
+        last_feed,
+    )
 
 
 def _parse(kind: int, p: bytes) -> Record:

@@ -14,6 +14,8 @@ import subprocess
 import threading
 from pathlib import Path
 
+from pydantic import BaseModel, ConfigDict, Field
+
 from services.sim_follower import simavr_link as link
 
 log = logging.getLogger("lfr.sim_follower.simavr")
@@ -25,6 +27,33 @@ ELF_CANDIDATES = (
     REPO / "firmware/build/lfr-follower.elf",
     Path("/usr/local/share/lfr/lfr-follower.elf"),
 )
+
+
+class SimavrSettings(BaseModel):
+    """Where the simavr harness and the firmware ELF are, and how the harness reports."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    harness: str | None = Field(
+        default=None,
+        description="lfr-simavr binary; None: firmware/sim/build/, then /usr/local/bin",
+    )
+    elf: str | None = Field(
+        default=None,
+        description="Firmware ELF; None: firmware/build/lfr-follower.elf, /usr/local/share/lfr",
+    )
+    report_us: int = Field(
+        default=2000, ge=100, le=100_000, description="Driver report period [simulated us]"
+    )
+    speed: float = Field(
+        default=1.0, ge=0, description="Simulated seconds per wall second (0: unpaced)"
+    )
+    boot_hold_ms: int = Field(
+        default=200,
+        ge=0,
+        le=5000,
+        description="MCU held in reset after a connection (the bootloader's time) [ms]",
+    )
 
 
 class HarnessError(RuntimeError):
@@ -133,6 +162,12 @@ class Harness:
                 self.proc.kill()
                 self.proc.wait()
         self._reader.join(1.0)
+        self._errs.join(1.0)
+        # The process is gone, so the readers have seen EOF: close the pipes (a second close
+        # is a no-op), or every harness leaves three file objects to the garbage collector.
+        for pipe in (self.proc.stdin, self.proc.stdout, self.proc.stderr):
+            if pipe is not None:
+                pipe.close()
 
     def __enter__(self) -> Harness:
         return self

@@ -57,9 +57,13 @@ def truth_message(
     gap = clearance(r.pose, footprint, segments, discs_at(world, truth.world_t_s))
     return SimTruth(
         header=header,
-        x_m=r.pose.x_m, y_m=r.pose.y_m, heading_rad=r.pose.heading_rad,
-        left_wheel_mps=r.left_mps, right_wheel_mps=r.right_mps,
-        lift_position_m=r.lift_m, arm_position_m=r.arm_m,
+        x_m=r.pose.x_m,
+        y_m=r.pose.y_m,
+        heading_rad=r.pose.heading_rad,
+        left_wheel_mps=r.left_mps,
+        right_wheel_mps=r.right_mps,
+        lift_position_m=r.lift_m,
+        arm_position_m=r.arm_m,
         outriggers_deployed=r.outrigger == "deployed",
         watchdog_tripped=truth.watchdog_tripped,
         collisions=truth.collision_count,
@@ -68,4 +72,4 @@ def truth_message(
         last_command_age_s=last_command_age_s,
         commands_received=commands_received,
         obstacles=obstacle_poses(world, truth.world_t_s),
-    )  # fmt: skip
+    )

@@ -8,7 +8,7 @@ Geometry (metres, radians; world frame x/y, heading 0 along +x, counter-clockwis
     footprint rectangle starts to overlap an obstacle it did not overlap at the previous
     check) is counted as one collision.
 
-Distance sensors (reference/hardware.md §2, ST datasheet DocID029104)
+Distance sensors (docs/sources.md §2, ST datasheet DocID029104)
     Four VL53L0X, one at the middle of each side of the footprint (front, back, left,
     right), looking outward. Each is a 25° cone with a 2 m range, modelled as ``rays_per_cone``
     rays spread evenly across the cone; the nearest hit wins (the sensor reports the nearest
@@ -116,8 +116,12 @@ def static_segments(world: World) -> tuple[Segment, ...]:
     segs = [Segment(w.x0_m, w.y0_m, w.x1_m, w.y1_m, f"wall:{i}") for i, w in enumerate(world.walls)]
     for i, b in enumerate(world.boxes):
         hx, hy = b.width_m / 2.0, b.depth_m / 2.0
-        c = [(b.x_m - hx, b.y_m - hy), (b.x_m + hx, b.y_m - hy),
-             (b.x_m + hx, b.y_m + hy), (b.x_m - hx, b.y_m + hy)]  # fmt: skip
+        c = [
+            (b.x_m - hx, b.y_m - hy),
+            (b.x_m + hx, b.y_m - hy),
+            (b.x_m + hx, b.y_m + hy),
+            (b.x_m - hx, b.y_m + hy),
+        ]
         for k in range(4):
             (ax, ay), (bx, by) = c[k], c[(k + 1) % 4]
             segs.append(Segment(ax, ay, bx, by, f"box:{i}"))

@@ -36,11 +36,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Literal
+from typing import Annotated, Literal
 from urllib.parse import parse_qs, unquote, urlparse
 
 import cv2
 import numpy as np
+from pydantic import AfterValidator
 
 from services.scenario import Scenario, ScenarioError, load_scenario, loop_phase_s
 from services.vision.sim_camera import SimCamera, SimCameraParams
@@ -294,6 +295,19 @@ def parse_source(spec: str) -> SourceSpec:
     if url.scheme and len(url.scheme) > 1:  # "C:" style drive letters are paths
         raise SourceSpecError(f"unknown frame source scheme {url.scheme!r} in {spec!r}")
     return SourceSpec("file", spec)
+
+
+def _check_spec(value: str) -> str:
+    try:
+        parse_source(value)
+    except SourceSpecError as exc:
+        raise ValueError(str(exc)) from exc
+    return value
+
+
+# A settings field holding a source spec: a malformed one is rejected when the settings load
+# (exit 2), before any device is touched.
+SourceSpecStr = Annotated[str, AfterValidator(_check_spec)]
 
 
 def _open_sim(spec: SourceSpec, params: SimCameraParams) -> SimCameraSource:

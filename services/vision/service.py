@@ -1,46 +1,37 @@
 """vision: the leader camera's step length (paper section 2.3, Figure 8).
 
-Subscribes: nothing.
-Publishes: leader/step_length (StepLength) once per frame — the step length [mm] with the
-markers found (0–2) and validity; fewer than two markers gives ``valid=false`` and a null
-length, never a made-up one. leader/camera_status (DeviceStatus) on every state change and
-every ``status_period_s``, with counters.
-Config: config/vision.yaml — ``source`` (a frame source spec, see services/vision/frames.py:
-``0`` or ``/dev/video0`` on hardware, ``sim:config/scenarios/<x>.yaml`` in the sim),
-``step_length`` (HSV range, morphology, area floor, ``mm_per_px`` from
-``lfr calibrate-step``) and ``sim_camera`` (the renderer, used by ``sim:`` sources only;
+Subscribes: nothing. Publishes: leader/step_length (StepLength) once per frame — the step
+length [mm], the markers found (0–2) and validity (fewer than two: ``valid=false`` and a
+null length, never a made-up one); leader/camera_status (DeviceStatus) on every state change
+and every ``status_period_s``, with counters. Config: config/vision.yaml — ``source`` (a
+frame source spec, services/vision/frames.py: ``0`` or ``/dev/video0`` on hardware,
+``sim:config/scenarios/<x>.yaml`` in the sim), ``step_length`` (HSV range, morphology, area
+floor, ``mm_per_px`` from ``lfr calibrate-step``), ``sim_camera`` (the ``sim:`` renderer;
 its ``mm_per_px`` follows ``step_length.mm_per_px`` unless set).
 
-The service thread blocks in ``source.read()``, which the camera (or the simulated
-camera's pacing) releases once per frame, so the frame rate is the source's. Each message
-is stamped with the time the frame was read. A source that stops delivering is closed
-after ``lost_after_reads`` empty reads and reopened with exponential back-off while the
-status says why; no step lengths are published meanwhile, so downstream goes stale. A video
-file that ends is reported ``stopped`` and not reopened.
+The thread blocks in ``source.read()``, released once per frame by the camera (or the
+simulated camera's pacing); each message is stamped when its frame was read. A source that
+stops delivering is closed and reopened with back-off, the status saying why
+(services/vision/camera.py); no step lengths meanwhile, so downstream goes stale.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-from dataclasses import dataclass, field
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field
 
-from schemas.messages import DeviceState, DeviceStatus, StepLength
 from schemas.topics import CAMERA_STATUS, STEP_LENGTH
-from services.common.bus import Bus, Publisher, RateLimitedLog
+from services import supervisor as sv
+from services.common.bus import Bus, RateLimitedLog
 from services.common.clock import now_ns
+from services.common.device_status import StatusPublisher
 from services.common.runner import main_for
 from services.common.settings import ServiceSettings
-from services.vision.frames import (
-    FrameSource,
-    FrameSourceError,
-    SourceSpecError,
-    open_source,
-    parse_source,
-)
+from services.vision.camera import CameraWatch, Status, sim_params, step_message
+from services.vision.frames import FrameSource, FrameSourceError, SourceSpecStr, open_source
 from services.vision.sim_camera import SimCameraParams
 from services.vision.step_length import InvalidFrameError, StepLengthParams, measure
 
@@ -52,7 +43,7 @@ log = logging.getLogger("lfr.vision")
 
 
 class VisionSettings(ServiceSettings):
-    source: str = Field(
+    source: SourceSpecStr = Field(
         default="0", description="Frame source: device index/path, video file or sim:<scenario>"
     )
     step_length: StepLengthParams = Field(
@@ -68,151 +59,79 @@ class VisionSettings(ServiceSettings):
     backoff_initial_s: float = Field(default=0.5, gt=0, description="First reopen delay [s]")
     backoff_max_s: float = Field(default=8.0, gt=0, description="Longest reopen delay [s]")
 
-    @field_validator("source")
-    @classmethod
-    def _source_parses(cls, value: str) -> str:
-        # Reject a malformed spec at start (exit 2), before any device is touched.
-        try:
-            parse_source(value)
-        except SourceSpecError as exc:
-            raise ValueError(str(exc)) from exc
-        return value
 
-
-def sim_params(settings: VisionSettings) -> SimCameraParams:
-    """The renderer's params, drawing with the pipeline's calibration unless set apart."""
-    if "mm_per_px" in settings.sim_camera.model_fields_set:
-        return settings.sim_camera
-    return settings.sim_camera.model_copy(update={"mm_per_px": settings.step_length.mm_per_px})
-
-
-def step_message(frame_bgr: np.ndarray, params: StepLengthParams, pub: Publisher[StepLength],
-                 stamp_ns: int) -> StepLength:  # fmt: skip
-    """Measure one frame and wrap the result for the bus."""
-    result = measure(frame_bgr, params)
-    return StepLength(
-        header=pub.header(stamp_ns),
-        step_length_mm=result.step_length_mm,
-        markers_found=result.markers_found,
-        valid=result.valid,
-    )
-
-
-@dataclass
 class _Vision:
-    """The shell's mutable holder: the open source, its state and the counters."""
+    """The shell's mutable holder: the open source, the publishers and the camera watch."""
 
-    settings: VisionSettings
-    bus: Bus
-    source: FrameSource | None = None
-    state: DeviceState = "starting"
-    detail: str = ""
-    empty_reads: int = 0
-    backoff_s: float = 0.0
-    reopen_at_ns: int = 0
-    last_status_ns: int = 0
-    counts: dict[str, int] = field(
-        default_factory=lambda: dict.fromkeys(
-            ("frames", "valid", "invalid", "bad_frames", "empty_reads", "reconnects"), 0
+    def __init__(self, settings: VisionSettings, bus: Bus) -> None:
+        self.settings = s = settings
+        self.source: FrameSource | None = None
+        self.camera = CameraWatch(
+            sv.Backoff(s.backoff_initial_s, s.backoff_max_s), s.lost_after_reads
         )
-    )
-
-    def __post_init__(self) -> None:
-        self.steps: Publisher[StepLength] = self.bus.publisher(STEP_LENGTH)
-        self.status: Publisher[DeviceStatus] = self.bus.publisher(CAMERA_STATUS)
+        self.steps = bus.publisher(STEP_LENGTH)
+        self.status = StatusPublisher(bus, CAMERA_STATUS, s.source, s.status_period_s)
         self.bad_log = RateLimitedLog(log)
 
-    def set_state(self, state: DeviceState, detail: str, now: int) -> None:
-        changed = (state, detail) != (self.state, self.detail)
-        self.state, self.detail = state, detail
-        if changed:
-            log.info("camera %s: %s %s", self.settings.source, state, detail)
-            self.publish_status(now)
-
-    def publish_status(self, now: int) -> None:
-        self.last_status_ns = now
-        self.status.put(DeviceStatus(
-            header=self.status.header(now), device=self.settings.source[:128],
-            state=self.state, detail=self.detail[:512], counters=dict(self.counts),
-        ))  # fmt: skip
-
-    # --- the source -----------------------------------------------------------------
+    def announce(self, status: Status, now: int) -> None:
+        if self.status.change(*status, self.camera.counts, now):
+            log.info("camera %s: %s %s", self.settings.source, *status)
 
     def open(self, now: int) -> None:
-        try:
-            self.source = open_source(self.settings.source, sim_params(self.settings))
-        except FrameSourceError as exc:
-            self.schedule_reopen(now, f"open failed: {exc}")
-            return
-        self.empty_reads = 0
-        self.set_state("ok", "", now)
-
-    def schedule_reopen(self, now: int, reason: str) -> None:
         s = self.settings
-        self.backoff_s = min(max(self.backoff_s * 2, s.backoff_initial_s), s.backoff_max_s)
-        self.reopen_at_ns = now + int(self.backoff_s * 1e9)
-        self.set_state("reconnecting", f"{reason}; retry in {self.backoff_s:g} s", now)
+        try:
+            self.source = open_source(s.source, sim_params(s.sim_camera, s.step_length))
+        except FrameSourceError as exc:
+            return self.announce(self.camera.open_failed(now, f"open failed: {exc}"), now)
+        self.announce(self.camera.opened(now), now)
 
     def close(self) -> None:
         if self.source is not None:
             self.source.close()
             self.source = None
 
-    def on_empty_read(self, now: int) -> None:
-        assert self.source is not None
-        self.counts["empty_reads"] += 1
-        if self.source.ended:
-            self.close()
-            self.set_state("stopped", "end of video file", now)
-            return
-        self.empty_reads += 1
-        if self.empty_reads >= self.settings.lost_after_reads:
-            self.counts["reconnects"] += 1
+    def on_empty_read(self, source: FrameSource, now: int) -> None:
+        status = self.camera.empty_read(now, source.ended)
+        if status is not None:
             # The fault leaves when it is seen; releasing a camera can take a while.
-            self.set_state("fault", f"no frame in {self.empty_reads} reads", now)
+            self.announce(status, now)
             self.close()
-            self.schedule_reopen(now, "camera lost")
-
-    # --- frames ---------------------------------------------------------------------
+            if not self.camera.ended:
+                self.announce(self.camera.closed(now), now)
 
     def on_frame(self, frame_bgr: np.ndarray, now: int) -> None:
-        self.empty_reads, self.backoff_s = 0, 0.0
+        self.camera.frame(now)
         try:
-            msg = step_message(frame_bgr, self.settings.step_length, self.steps, now)
+            result = measure(frame_bgr, self.settings.step_length)
         except InvalidFrameError as exc:
-            self.counts["bad_frames"] += 1
-            self.bad_log.warning(f"frame skipped: {exc} (so far: {self.counts['bad_frames']})")
-            return
-        self.counts["frames"] += 1
-        self.counts["valid" if msg.valid else "invalid"] += 1
-        self.steps.put(msg)
+            self.camera.counts["bad_frames"] += 1
+            n = self.camera.counts["bad_frames"]
+            return self.bad_log.warning(f"frame skipped: {exc} (so far: {n})")
+        self.camera.measured(result.valid)
+        self.steps.put(step_message(result, self.steps.header(now)))
 
     def step(self, stop: threading.Event) -> None:
         """One turn of the loop: read and publish a frame, or wait to reopen."""
         if self.source is None:
-            if self.state != "stopped" and now_ns() >= self.reopen_at_ns:
+            if self.camera.should_open(now_ns()):
                 self.open(now_ns())
             else:
                 stop.wait(min(0.05, self.settings.status_period_s))
+        elif (frame := self.source.read()) is None:
+            self.on_empty_read(self.source, now_ns())
         else:
-            frame = self.source.read()
-            if frame is None:
-                self.on_empty_read(now_ns())
-            else:
-                self.on_frame(frame, now_ns())
-        now = now_ns()
-        if now - self.last_status_ns >= self.settings.status_period_s * 1e9:
-            self.publish_status(now)
+            self.on_frame(frame, now_ns())
+        if self.status.due(now := now_ns()):
+            self.status.repeat(self.camera.counts, now)
 
     def shutdown(self) -> None:
         self.close()
-        self.state = "stopped"
-        self.publish_status(now_ns())
+        self.status.put("stopped", self.status.detail, self.camera.counts)
 
 
 def serve(settings: VisionSettings, bus: Bus, stop: threading.Event) -> None:
     vision = _Vision(settings, bus)
-    vision.publish_status(now_ns())
+    vision.status.put("starting", "", vision.camera.counts)
     try:
         while not stop.is_set():
             vision.step(stop)

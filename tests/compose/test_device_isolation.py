@@ -60,10 +60,23 @@ def probe(compose: Compose, network: str, targets: list[tuple[str, int]]) -> dic
     """Connect to each ``(host, port)`` from a new container on ``<project>_<network>``."""
     image = compose.env.get("LFR_IMAGE", "lfr:dev")
     done = subprocess.run(
-        ["docker", "run", "--rm", "--network", f"{compose.project}_{network}", image,
-         "python", "-c", PROBE, *(f"{host}:{port}" for host, port in targets)],
-        capture_output=True, text=True, timeout=120, check=False,
-    )  # fmt: skip
+        [
+            "docker",
+            "run",
+            "--rm",
+            "--network",
+            f"{compose.project}_{network}",
+            image,
+            "python",
+            "-c",
+            PROBE,
+            *(f"{host}:{port}" for host, port in targets),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert done.returncode == 0, f"probe on {network} failed: {done.stderr}"
     result: dict[str, str] = json.loads(done.stdout)
     return result
@@ -129,6 +142,9 @@ def test_drivers_share_their_simulators_network(stack: Compose) -> None:
     for driver, device in (("gateway", "sim_follower"), ("leader_sensor", "sim_leptrino")):
         done = subprocess.run(
             ["docker", "inspect", "-f", "{{.HostConfig.NetworkMode}}", stack.container_id(driver)],
-            capture_output=True, text=True, timeout=30, check=True,
-        )  # fmt: skip
+            capture_output=True,
+            text=True,
+            timeout=30,
+            check=True,
+        )
         assert done.stdout.strip() == f"container:{stack.container_id(device)}", done.stdout

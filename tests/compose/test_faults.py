@@ -40,7 +40,7 @@ What each case asserts, all timed on message stamps (every container shares the 
   its own key came (its restart to first message).
 
 Then, with the record profile, a clean ``docker stop`` of the recorder: its MCAP file must be
-complete (``lfr recordings check`` semantics, services/recorder/check.py) and hold every message
+complete (``lfr recordings check`` semantics, mcapkit/check.py) and hold every message
 the test subscriber saw, per key, from the recorder's first message up to the stop.
 """
 
@@ -56,15 +56,16 @@ from collections import defaultdict
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import pytest
 from mcap.reader import make_reader
 
+from mcapkit.check import check
 from schemas.messages import DeviceStatus, IntentionEstimate, MotionCommand, SimTruth
 from schemas.topics import ESTIMATE, FOLLOWER_LINK, MOTION_COMMAND, SIM_TRUTH
 from services.common.bus import Bus, Inbox, RawSample
 from services.common.settings import ZenohSettings
-from services.recorder.check import check
 from tests.compose.conftest import Compose, ComposeError, announce
 
 ROBOT = "r1"
@@ -86,10 +87,12 @@ GATEWAY_STOP_S = 0.1
 # Observation slack: one world step (100 Hz) plus one sim/truth period (100 Hz in compose).
 SLACK_S = 0.02
 FAULT_S = 2.0  # how long each fault lasts
-# The stop that lasts must come this soon after the fault is injected, so the wheels are seen
-# at rest for the last 0.8 s of it: a leader-side fault is noticed once an input is older than
-# intention's max_input_age_s (0.5 s) at its next 5 Hz estimate (+0.2 s); the docker CLI
-# itself takes up to a few hundred ms to freeze or kill a container (+0.5 s).
+# The stop that lasts must come this soon after the fault is in effect (the docker CLI has
+# returned: it takes from 0.1 s to over 1 s to kill or freeze a container on a loaded host, and
+# that is docker's time, not ours), so the wheels are seen at rest for most of it: a leader-side
+# fault is noticed once an input is older than intention's max_input_age_s (0.5 s) at its next
+# 5 Hz estimate (+0.2 s), motion brakes at 2 m/s² from the sim's speeds (+0.3 s), and a starved
+# host may run each of those late (+0.2 s).
 FAULT_TO_STOP_MAX_S = 1.2
 MAX_TRUTH_GAP_S = 0.2  # sim/truth runs at 100 Hz; a longer silence is unobserved time
 LINK_STATUS_PERIOD_S = 1.0  # config/gateway.yaml status_period_s
@@ -98,11 +101,13 @@ LINK_STATUS_PERIOD_S = 1.0  # config/gateway.yaml status_period_s
 # be 15 ms off; at 50 Hz, with a loaded host bunching commands, up to 5 over both ends.
 ACCOUNT_TOLERANCE = 5
 # Back within this of the restore. A killed or stopped service comes back through docker
-# start (0.2-1.2 s) and its own start-up (Python imports, the zenoh session: 1.5-3.5 s while
-# the stack itself keeps the two cores ~75 % busy); measured up to 4.8 s with a second stack
-# running beside it, hence 8 s. `make test-stress` sets 20 s: beside four busy hogs a
-# restarted container gets a small share of the two cores and starts several times slower.
-RESUME_S = float(os.environ.get("LFR_FAULT_RESUME_S", "8.0"))
+# start (0.3-1.8 s) and its own start-up: Python imports, 1.8-2.5 s in the image while the
+# stack keeps the two cores busy, then the zenoh session (0.1 s). intention, which imports
+# the most (numpy, pydantic, zenoh), has measured 5.6-7.4 s from the restore to its first
+# estimate on an otherwise idle host and 8.1 s on a busier one, hence 12 s. This bounds
+# liveness, not safety: the wheels stay stopped meanwhile. `make test-stress` sets 20 s:
+# beside four busy hogs a restarted container gets a small share of the two cores.
+RESUME_S = float(os.environ.get("LFR_FAULT_RESUME_S", "12.0"))
 MOVING_MPS = 0.02  # |left| + |right| above this is "turning" (test_sim_pipeline.py)
 LEADER_NETWORK = "leader"
 
@@ -118,8 +123,11 @@ def _docker(*args: str, timeout_s: float = 60.0) -> None:
 def _inspect(container: str, template: str) -> str:
     done = subprocess.run(
         ["docker", "inspect", "-f", template, container],
-        capture_output=True, text=True, timeout=30, check=False,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=30,
+        check=False,
+    )
     if done.returncode != 0:
         raise ComposeError(f"docker inspect {container} failed: {done.stderr}")
     return done.stdout.strip()
@@ -141,6 +149,12 @@ class Observer:
     # When each key first carried a message after ``mark`` (arrival time, wall clock [ns]).
     mark_ns: int = 0
     first_after_mark: dict[str, int] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        # pytest prints a failed test's arguments: the default repr of every sample seen would
+        # take minutes to build on a busy host.
+        counts = (len(x) for x in (self.truths, self.estimates, self.commands, self.links))
+        return "Observer(truths={}, estimates={}, commands={}, links={})".format(*counts)
 
     def __post_init__(self) -> None:
         cap = 1_000_000
@@ -169,8 +183,13 @@ class Observer:
         self.links = self.links[-1:]
 
     def drain(self) -> None:
-        for inbox, seen in ((self._truth, self.truths), (self._est, self.estimates),
-                            (self._cmd, self.commands), (self._link, self.links)):  # fmt: skip
+        pairs: tuple[tuple[Any, list[Any]], ...] = (
+            (self._truth, self.truths),
+            (self._est, self.estimates),
+            (self._cmd, self.commands),
+            (self._link, self.links),
+        )
+        for inbox, seen in pairs:
             for received in inbox.poll():
                 seen.append(received.msg)
                 self._note(received.key, received.recv_ns)
@@ -233,13 +252,33 @@ class Target:
     network: str = ""
 
 
+# runc's cgroup v1 freezer gives up ("unable to freeze") when the container's tasks have not
+# all stopped within its short retry budget, which a busy host can exceed; runc then thaws the
+# container, so the next try starts clean. Failing to inject the fault is docker's, not ours.
+FREEZE_TRIES = 20
+
+
+def _pause(container: str) -> None:
+    for tries in range(1, FREEZE_TRIES + 1):
+        try:
+            _docker("pause", container)
+        except ComposeError as error:
+            if "unable to freeze" not in str(error) or tries == FREEZE_TRIES:
+                raise
+            time.sleep(0.1)
+        else:
+            if tries > 1:
+                print(f"docker pause froze {container[:12]} at try {tries}")
+            return
+
+
 def _inject(fault: str, target: Target) -> None:
     if fault == "kill":
         _docker("kill", "-s", "KILL", target.container)
     elif fault == "stop":
         _docker("stop", "-t", "10", target.container)
     elif fault == "pause":
-        _docker("pause", target.container)
+        _pause(target.container)
     elif fault == "cut":
         _docker("network", "disconnect", target.network, target.container)
     else:
@@ -308,20 +347,26 @@ def _stop(obs: Observer, fault_ns: int, restore_ns: int) -> Stop:
 
 def _assert_observed_until(obs: Observer, stop: Stop, restore_ns: int) -> None:
     """The still samples cover the rest of the fault without a gap (nothing unseen)."""
-    stamps = [stop.still.header.stamp_ns] + [
-        t.header.stamp_ns for t in obs.truths if stop.still.header.stamp_ns < t.header.stamp_ns
-        <= restore_ns
-    ] + [restore_ns]  # fmt: skip
+    stamps = (
+        [stop.still.header.stamp_ns]
+        + [
+            t.header.stamp_ns
+            for t in obs.truths
+            if stop.still.header.stamp_ns < t.header.stamp_ns <= restore_ns
+        ]
+        + [restore_ns]
+    )
     gap_s = max((b - a) / 1e9 for a, b in itertools.pairwise(stamps))
     assert gap_s <= MAX_TRUTH_GAP_S, f"sim/truth went silent for {gap_s:.3f} s during the fault"
 
 
 def _assert_never_on_an_old_command(truths: list[SimTruth]) -> None:
     stale = [
-        t for t in truths
-        if _moving(t) and (t.last_command_age_s is None
-                           or t.last_command_age_s > WATCHDOG_S + SLACK_S)
-    ]  # fmt: skip
+        t
+        for t in truths
+        if _moving(t)
+        and (t.last_command_age_s is None or t.last_command_age_s > WATCHDOG_S + SLACK_S)
+    ]
     assert not stale, f"wheels turning {stale[0].last_command_age_s} s after the last command"
 
 
@@ -376,8 +421,11 @@ def _gateway_runs(links: list[DeviceStatus], since_ns: int) -> list[list[DeviceS
         if status.header.stamp_ns < since_ns or "forwarded" not in status.counters:
             continue
         last = runs[-1][-1] if runs else None
-        if (last is not None and status.header.seq > last.header.seq
-                and status.counters["forwarded"] >= last.counters["forwarded"]):  # fmt: skip
+        if (
+            last is not None
+            and status.header.seq > last.header.seq
+            and status.counters["forwarded"] >= last.counters["forwarded"]
+        ):
             runs[-1].append(status)
         else:
             runs.append([status])
@@ -416,13 +464,21 @@ class Resumed:
 
 
 def _resumed(obs: Observer, restore_ns: int) -> Resumed | None:
-    fresh = {e.header.seq: e for e in obs.estimates
-             if e.header.stamp_ns > restore_ns and not e.stale}  # fmt: skip
-    commands = [c for c in obs.commands
-                if c.header.stamp_ns > restore_ns and c.estimate_seq in fresh
-                and c.header.stamp_ns >= fresh[c.estimate_seq].header.stamp_ns]  # fmt: skip
-    follower = [t for t in obs.truths_after(restore_ns)
-                if (_last_command_ns(t) or 0) > restore_ns and not t.watchdog_tripped]  # fmt: skip
+    fresh = {
+        e.header.seq: e for e in obs.estimates if e.header.stamp_ns > restore_ns and not e.stale
+    }
+    commands = [
+        c
+        for c in obs.commands
+        if c.header.stamp_ns > restore_ns
+        and c.estimate_seq in fresh
+        and c.header.stamp_ns >= fresh[c.estimate_seq].header.stamp_ns
+    ]
+    follower = [
+        t
+        for t in obs.truths_after(restore_ns)
+        if (_last_command_ns(t) or 0) > restore_ns and not t.watchdog_tripped
+    ]
     links = [s for s in obs.links if s.header.stamp_ns > restore_ns and s.state == "ok"]
     if not (fresh and commands and follower and links):
         return None
@@ -479,17 +535,26 @@ def stack(compose_project: Compose, pytestconfig: pytest.Config) -> Iterator[Com
         compose_project.up(profiles=["sim"], timeout_s=120)
         yield compose_project
     finally:
-        lines = [f"{f.case:<22} {f.stop_s * 1e3:6.0f} {f.fault_to_stop_s * 1e3:9.0f}"
-                 f" {f.resume_s:8.2f} {f.docker_s:7.2f} {f.first_own_s:7.2f}"
-                 f" {f.dropped_late:7d} {f.forwarded:6d} {f.received:6d}"
-                 for f in RESULTS]  # fmt: skip
-        head = (f"{'case':<22} {'stop':>6} {'fault->':>9} {'resume':>8} {'docker':>7}"
-                f" {'own msg':>7} {'late':>7} {'fwd':>6} {'recv':>6}")  # fmt: skip
-        unit = (f"{'':<22} {'[ms]':>6} {'stop [ms]':>9} {'[s]':>8} {'[s]':>7} {'[s]':>7}"
-                f" {'drops':>7}")  # fmt: skip
+        lines = [
+            f"{f.case:<22} {f.stop_s * 1e3:6.0f} {f.fault_to_stop_s * 1e3:9.0f}"
+            f" {f.resume_s:8.2f} {f.docker_s:7.2f} {f.first_own_s:7.2f}"
+            f" {f.dropped_late:7d} {f.forwarded:6d} {f.received:6d}"
+            for f in RESULTS
+        ]
+        head = (
+            f"{'case':<22} {'stop':>6} {'fault->':>9} {'resume':>8} {'docker':>7}"
+            f" {'own msg':>7} {'late':>7} {'fwd':>6} {'recv':>6}"
+        )
+        unit = (
+            f"{'':<22} {'[ms]':>6} {'stop [ms]':>9} {'[s]':>8} {'[s]':>7} {'[s]':>7} {'drops':>7}"
+        )
         total = time.monotonic() - started
-        announce(pytestconfig, "\n--- faults under compose ---\n" + "\n".join([head, unit, *lines])
-             + f"\nmodule total: {total:.0f} s (stack up to down)")  # fmt: skip
+        announce(
+            pytestconfig,
+            "\n--- faults under compose ---\n"
+            + "\n".join([head, unit, *lines])
+            + f"\nmodule total: {total:.0f} s (stack up to down)",
+        )
         compose_project.down()
         compose_project.profiles.clear()
         compose_project.env.pop("LFR_SIM_SCENARIO", None)
@@ -521,6 +586,7 @@ def test_fault_stops_the_follower_and_the_pipeline_resumes(
     restore_ns = 0
     try:
         _inject(fault, target)
+        in_effect_ns = time.time_ns()
         obs.watch(FAULT_S)
         restore_ns = time.time_ns()
         obs.mark(restore_ns)
@@ -534,7 +600,7 @@ def test_fault_stops_the_follower_and_the_pipeline_resumes(
     settled_ns = time.time_ns() + round(LINK_STATUS_PERIOD_S * 1e9)
     obs.until(lambda: any(s.header.stamp_ns > settled_ns for s in obs.links), 3.0)
 
-    stop = _stop(obs, fault_ns, restore_ns)
+    stop = _stop(obs, in_effect_ns, restore_ns)
     resumed = _resumed(obs, restore_ns)
     late = _link_counter(obs.links, "dropped_late", fault_ns)
     accounts = _forwarded_vs_received(obs, fault_ns - round(LINK_STATUS_PERIOD_S * 1e9))
@@ -551,11 +617,14 @@ def test_fault_stops_the_follower_and_the_pipeline_resumes(
         (own_first_ns - restore_ns) / 1e9 if own_first_ns else float("nan"),
     )
     RESULTS.append(figures)
-    print(f"\n{figures.case}: wheels stopped {figures.stop_s * 1e3:.0f} ms after the last valid"
-          f" command ({figures.fault_to_stop_s * 1e3:.0f} ms after the fault); resumed in"
-          f" {figures.resume_s:.2f} s ({resumed}); docker restore {docker_s:.2f} s, first own"
-          f" message {figures.first_own_s:.2f} s; gateway dropped_late +{late}; forwarded"
-          f" {figures.forwarded}, follower received {figures.received}")  # fmt: skip
+    print(
+        f"\n{figures.case}: wheels stopped {figures.stop_s * 1e3:.0f} ms after the last valid"
+        f" command ({figures.fault_to_stop_s * 1e3:.0f} ms after the fault took effect, docker"
+        f" {(in_effect_ns - fault_ns) / 1e9:.2f} s to inject it); resumed in"
+        f" {figures.resume_s:.2f} s ({resumed}); docker restore {docker_s:.2f} s, first own"
+        f" message {figures.first_own_s:.2f} s; gateway dropped_late +{late}; forwarded"
+        f" {figures.forwarded}, follower received {figures.received}"
+    )
 
     case = figures.case
     bound_s = WATCHDOG_S if victim == "gateway" else GATEWAY_STOP_S
@@ -564,7 +633,7 @@ def test_fault_stops_the_follower_and_the_pipeline_resumes(
         f" (bound {bound_s} s + {SLACK_S} s observation)"
     )
     assert stop.after_fault_s <= FAULT_TO_STOP_MAX_S, (
-        f"{case}: the wheels came to rest only {stop.after_fault_s:.3f} s after the fault"
+        f"{case}: the wheels came to rest {stop.after_fault_s:.3f} s after the fault took effect"
     )
     _assert_observed_until(obs, stop, restore_ns)
     _assert_never_on_an_old_command(obs.truths_after(fault_ns))
@@ -609,11 +678,15 @@ _TALLY = re.compile(
     r"recorded (?P<recorded>\d+) messages in \d+ files \(received (?P<received>\d+),"
     r" dropped (?P<dropped>\d+)"
 )
+DELIVERED_NS = 250_000_000  # a message is delivered within this of its stamp (loopback)
 TAIL_S = 1.0  # the recorder's chunk age limit (config/recorder.yaml): what a lost chunk holds
 # A clean stop that lost its last chunk or its inbox misses most of the final TAIL_S; the bus
 # dropping towards a starved recorder (live publishers drop under congestion, DESIGN.md §5)
 # costs a few percent, scattered. The final window must hold at least this share.
 TAIL_MIN_SHARE = 0.75
+# Enough traffic in that window for the share to mean something. The leader's force alone is
+# 1.2 kHz on an idle host; beside stress-ng the test saw 392 messages in its final second.
+TAIL_MIN_SEEN = 100
 
 
 def _recorder_tally(logs: str) -> dict[str, int]:
@@ -658,16 +731,23 @@ def test_recorder_loses_nothing_on_a_clean_stop(
     assert tally["recorded"] == tally["received"] == report.message_count, (tally, report)
 
     recorded = _recorded(files[0])
-    # Messages stamped this long before the stop were delivered well before it (loopback).
-    end_ns = stop_ns - 250_000_000
+    # Messages stamped this long before the stop were delivered well before it (loopback). A
+    # starved test process lags behind the bus, though (beside stress-ng it has been tens of
+    # seconds behind): judge only up to what it had received. The recorder's tally against the
+    # file's count above is what proves the last chunk whatever the test's lag.
+    seen_last_ns = max(stamp for ids in by_key.values() for stamp, _ in ids)
+    end_ns = min(stop_ns - DELIVERED_NS, seen_last_ns)
     tail_ns = end_ns - round(TAIL_S * 1e9)
+    # The recorder subscribes once, to every key: what was stamped a delivery time after its
+    # first recorded message was published while it listened. Earlier messages went out while
+    # it was starting, and a rare key (a misoperation episode) may have been seen only then.
+    start_ns = min(stamp for got in recorded.values() for stamp, _ in got) + DELIVERED_NS
     lines, differ = [], {}
     tail_seen = tail_written = 0
     for key in sorted(by_key):
         got = recorded.get(key, set())
-        assert got, f"nothing recorded on {key}"
-        start_ns = min(stamp for stamp, _ in got)
         seen_w = {m for m in by_key[key] if start_ns <= m[0] <= end_ns}
+        assert got or not seen_w, f"nothing recorded on {key}, seen {len(seen_w)} times"
         written = {m for m in got if start_ns <= m[0] <= end_ns}
         missing = seen_w - written
         if len(seen_w) != len(written) or missing:
@@ -678,18 +758,29 @@ def test_recorder_loses_nothing_on_a_clean_stop(
             )
         tail_seen += sum(m[0] >= tail_ns for m in seen_w)
         tail_written += sum(m[0] >= tail_ns for m in seen_w & written)
-        lines.append(f"{key.removeprefix(f'lfr/{ROBOT}/'):<24} seen {len(seen_w):6d}"
-                     f"  recorded {len(written):6d}  missing {len(missing):3d}")  # fmt: skip
-    announce(pytestconfig, "\n--- recorder, clean stop: messages per key, first recorded to stop"
-         " - 0.25 s ---\n" + "\n".join(lines)
-         + f"\nfile {report.size_bytes} B, {report.message_count} messages, complete;"
-         f" recorder received {tally['received']}, dropped {tally['dropped']}"
-         + f"\nfinal {TAIL_S} s before stop - 0.25 s: seen {tail_seen}, recorded {tail_written}"
-         + (f"\ndiffering keys (seen, recorded, missing at s from the stop): {differ}"
-            if differ else ""))  # fmt: skip
+        lines.append(
+            f"{key.removeprefix(f'lfr/{ROBOT}/'):<24} seen {len(seen_w):6d}"
+            f"  recorded {len(written):6d}  missing {len(missing):3d}"
+        )
+    announce(
+        pytestconfig,
+        "\n--- recorder, clean stop: messages per key, first recorded to stop"
+        " - 0.25 s ---\n"
+        + "\n".join(lines)
+        + f"\nfile {report.size_bytes} B, {report.message_count} messages, complete;"
+        f" recorder received {tally['received']}, dropped {tally['dropped']}"
+        + f"\nfinal {TAIL_S} s of the test's view, which ends"
+        f" {(stop_ns - end_ns) / 1e9:.2f} s before the stop: seen {tail_seen},"
+        f" recorded {tail_written}"
+        + (
+            f"\ndiffering keys (seen, recorded, missing at s from the stop): {differ}"
+            if differ
+            else ""
+        ),
+    )
     # The recorder's own tally above shows it wrote everything it received; a message the
     # test saw but the recorder did not receive was dropped on the bus, not by the recorder.
-    assert tail_seen >= 500, f"too little traffic in the final {TAIL_S} s: {tail_seen}"
+    assert tail_seen >= TAIL_MIN_SEEN, f"too little traffic in the final {TAIL_S} s: {tail_seen}"
     assert tail_written >= TAIL_MIN_SHARE * tail_seen, (
         f"only {tail_written} of {tail_seen} messages of the final {TAIL_S} s recorded:"
         " the clean stop lost its last chunk"

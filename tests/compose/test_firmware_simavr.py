@@ -59,7 +59,7 @@ def test_gateway_sigkill_stops_the_real_firmware(
     truths: list[SimTruth] = []
     inbox = bus.subscribe(SIM_TRUTH, capacity=100_000)
 
-    def watch(seconds: float, until=None) -> bool:  # type: ignore[no-untyped-def]
+    def watch(seconds: float, until=None) -> bool:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             bus.wait(0.02)

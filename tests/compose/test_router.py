@@ -40,7 +40,7 @@ def client_session(endpoint: str) -> Iterator[zenoh.Session]:
     try:
         yield session
     finally:
-        session.close()  # type: ignore[no-untyped-call]
+        session.close()
 
 
 def router_endpoint(compose: Compose) -> str:
@@ -78,7 +78,7 @@ def test_router_relays_put_from_one_client_to_another(compose: Compose) -> None:
                 got = received.get(timeout=0.2)
             except queue.Empty:
                 continue
-        subscriber.undeclare()  # type: ignore[no-untyped-call]
+        subscriber.undeclare()
     assert got is not None, f"no sample through the router after {seq} puts"
     assert re.fullmatch(rb"ping \d+", got)
 

@@ -1,4 +1,4 @@
-"""The secure bus under compose (issue 7): mutual TLS and default-deny access control.
+"""The secure bus under compose: mutual TLS and default-deny access control.
 
 One stack per module: compose.yaml with compose.secure.yaml on top, running the router with
 config/zenoh/secure/router.json5, the simulated follower and the real gateway between them
@@ -52,7 +52,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from schemas.messages import MotionCommand, SimTruth
+from schemas.messages import Behavior, MotionCommand, SimTruth
 from schemas.topics import MOTION_COMMAND, SIM_TRUTH, alive_key
 from services.common.bus import Bus, Inbox, Publisher
 from tests.compose.conftest import COMPOSE_FILE, REPO_ROOT, Compose, free_tcp_port
@@ -255,7 +255,7 @@ def drive(pub: Publisher[MotionCommand], monitor: Monitor, seconds: float) -> in
                 lift_mps=0.0,
                 arm_mps=0.0,
                 outrigger="hold",
-                behavior="move",
+                behavior=Behavior.MOVE,
                 deadline_ns=header.stamp_ns + round(DEADLINE_S * 1e9),
                 estimate_seq=None,
             )
@@ -389,11 +389,21 @@ def test_vision_identity_cannot_use_wildcards_on_motion_command(
         end = time.monotonic() + SEND_S
         while time.monotonic() < end:
             header = publisher.header()
-            payload = MotionCommand(
-                header=header, left_wheel_mps=DRIVE_MPS, right_wheel_mps=DRIVE_MPS,
-                lift_mps=0.0, arm_mps=0.0, outrigger="hold", behavior="move",
-                deadline_ns=header.stamp_ns + round(DEADLINE_S * 1e9), estimate_seq=None,
-            ).model_dump_json().encode()  # fmt: skip
+            payload = (
+                MotionCommand(
+                    header=header,
+                    left_wheel_mps=DRIVE_MPS,
+                    right_wheel_mps=DRIVE_MPS,
+                    lift_mps=0.0,
+                    arm_mps=0.0,
+                    outrigger="hold",
+                    behavior=Behavior.MOVE,
+                    deadline_ns=header.stamp_ns + round(DEADLINE_S * 1e9),
+                    estimate_seq=None,
+                )
+                .model_dump_json()
+                .encode()
+            )
             for key in ("lfr/*/motion/command", "lfr/r1/motion/*", "lfr/**", "**"):
                 bus.put_raw(key, payload, "application/json;MotionCommand")
                 sent += 1
@@ -431,14 +441,46 @@ def _sign(pki: Pki, out: Path, cn: str, usage: str) -> Path:
         f"extendedKeyUsage={usage}\nsubjectAltName=DNS:{cn}\n"
     )
     steps = [
-        ["genpkey", "-algorithm", "EC", "-pkeyopt", "ec_paramgen_curve:P-256",
-         "-out", str(out / "key.pem")],
-        ["req", "-new", "-key", str(out / "key.pem"), "-subj", f"/O=lfr/CN={cn}",
-         "-out", str(out / "cert.csr")],
-        ["x509", "-req", "-in", str(out / "cert.csr"), "-CA", str(ca / "ca.crt"),
-         "-CAkey", str(ca / "ca.key"), "-CAserial", str(out / "ca.srl"), "-CAcreateserial",
-         "-days", "1", "-sha256", "-extfile", str(ext), "-out", str(out / "cert.pem")],
-    ]  # fmt: skip
+        [
+            "genpkey",
+            "-algorithm",
+            "EC",
+            "-pkeyopt",
+            "ec_paramgen_curve:P-256",
+            "-out",
+            str(out / "key.pem"),
+        ],
+        [
+            "req",
+            "-new",
+            "-key",
+            str(out / "key.pem"),
+            "-subj",
+            f"/O=lfr/CN={cn}",
+            "-out",
+            str(out / "cert.csr"),
+        ],
+        [
+            "x509",
+            "-req",
+            "-in",
+            str(out / "cert.csr"),
+            "-CA",
+            str(ca / "ca.crt"),
+            "-CAkey",
+            str(ca / "ca.key"),
+            "-CAserial",
+            str(out / "ca.srl"),
+            "-CAcreateserial",
+            "-days",
+            "1",
+            "-sha256",
+            "-extfile",
+            str(ext),
+            "-out",
+            str(out / "cert.pem"),
+        ],
+    ]
     for step in steps:
         subprocess.run(["openssl", *step], check=True, capture_output=True, timeout=30)
     return out
@@ -560,11 +602,19 @@ def _published(compose: Compose, service: str) -> dict[str, list[dict[str, str]]
     """The container's port bindings as Docker applied them."""
     bindings: dict[str, list[dict[str, str]]] = json.loads(
         subprocess.run(
-            ["docker", "inspect", "-f", "{{json .NetworkSettings.Ports}}",
-             compose.container_id(service)],
-            capture_output=True, text=True, check=True, timeout=30,
+            [
+                "docker",
+                "inspect",
+                "-f",
+                "{{json .NetworkSettings.Ports}}",
+                compose.container_id(service),
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=30,
         ).stdout
-    )  # fmt: skip
+    )
     return bindings
 
 
@@ -586,17 +636,25 @@ def test_lfr_watch_joins_with_a_monitor_certificate(stack: Stack, tmp_path: Path
     client = tmp_path / "monitor-client.json5"
     monitor_dir = stack.pki.good / "monitor"
     client.write_text(CLIENT_FILE.read_text().replace("/run/lfr/tls/", f"{monitor_dir}/"))
-    base = [sys.executable, "-m", "services.cli", "watch", "sim/truth", "--count", "3"]
+    base = [sys.executable, "-m", "tools.cli", "watch", "sim/truth", "--count", "3"]
     bus_args = ["--mode", "client", "--connect", stack.endpoint, "--timeout", "20"]
     done = subprocess.run(
         [*base, *bus_args, "--zenoh-config", str(client)],
-        capture_output=True, text=True, timeout=60, cwd=REPO_ROOT, check=False,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=REPO_ROOT,
+        check=False,
+    )
     assert done.returncode == 0, done.stderr
     assert len(done.stdout.strip().splitlines()) == 3, done.stdout
     # Without the file it is a plain-TCP client of a TLS-only router: refused.
     plain = subprocess.run(
-        [*base, *bus_args], capture_output=True, text=True, timeout=60, cwd=REPO_ROOT,
+        [*base, *bus_args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=REPO_ROOT,
         check=False,
-    )  # fmt: skip
+    )
     assert plain.returncode != 0 and not plain.stdout.strip(), plain.stdout

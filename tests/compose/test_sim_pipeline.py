@@ -12,6 +12,7 @@ import time
 from collections import defaultdict
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import jsonschema
 import pytest
@@ -73,8 +74,9 @@ def _collect(bus: Bus, seconds: float) -> dict[str, list[RawSample]]:
     return by_key
 
 
-def _schema(name: str) -> dict:
-    return json.loads((SCHEMAS / f"{name}.json").read_text())
+def _schema(name: str) -> dict[str, Any]:
+    schema: dict[str, Any] = json.loads((SCHEMAS / f"{name}.json").read_text())
+    return schema
 
 
 def test_sim_profile_messages_flow_and_validate(sim: Bus, compose: Compose) -> None:
@@ -105,7 +107,7 @@ def _moving(truth: SimTruth) -> bool:
     return abs(truth.left_wheel_mps) + abs(truth.right_wheel_mps) > 0.02
 
 
-def _poll_for(inbox, seconds: float, bus: Bus) -> list[SimTruth]:  # type: ignore[no-untyped-def]
+def _poll_for(inbox, seconds: float, bus: Bus) -> list[SimTruth]:
     out: list[SimTruth] = []
     end = time.monotonic() + seconds
     while time.monotonic() < end:
@@ -114,7 +116,7 @@ def _poll_for(inbox, seconds: float, bus: Bus) -> list[SimTruth]:  # type: ignor
     return out
 
 
-def _wait_until_moving(inbox, bus: Bus, timeout_s: float = 60.0) -> None:  # type: ignore[no-untyped-def]
+def _wait_until_moving(inbox, bus: Bus, timeout_s: float = 60.0) -> None:
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         bus.wait(0.1)
@@ -128,20 +130,23 @@ def test_killing_the_command_path_stops_the_wheels(sim: Bus, compose: Compose, v
     inbox = sim.subscribe(SIM_TRUTH, capacity=100_000)
     _wait_until_moving(inbox, sim)
     compose.kill(victim)
-    truths = [t for t in _poll_for(inbox, 3.0, sim) if t.last_command_age_s is not None]
+    # (truth, its command age) for every truth that has one
+    truths = [
+        (t, t.last_command_age_s)
+        for t in _poll_for(inbox, 3.0, sim)
+        if t.last_command_age_s is not None
+    ]
     assert truths, "no ground truth after the kill"
     # Every observation with no valid command for longer than the watchdog (plus the
     # observation slack) must show the wheels stopped.
-    late = [t for t in truths if t.last_command_age_s > WATCHDOG_S + SLACK_S]
+    late = [(t, age) for t, age in truths if age > WATCHDOG_S + SLACK_S]
     assert late, "commands kept arriving after the kill"
-    rolling = [t for t in late if _moving(t)]
-    assert not rolling, (
-        f"wheels still turning {rolling[0].last_command_age_s:.3f} s after the last command"
-    )
+    rolling = [age for t, age in late if _moving(t)]
+    assert not rolling, f"wheels still turning {rolling[0]:.3f} s after the last command"
     # Stop time: from the last valid command the follower received to the first still
     # observation after it.
-    last_command_ns = max(t.header.stamp_ns - round(t.last_command_age_s * 1e9) for t in truths)
-    still = [t for t in truths if t.header.stamp_ns > last_command_ns and not _moving(t)]
+    last_command_ns = max(t.header.stamp_ns - round(age * 1e9) for t, age in truths)
+    still = [t for t, _ in truths if t.header.stamp_ns > last_command_ns and not _moving(t)]
     first_stop = (min(t.header.stamp_ns for t in still) - last_command_ns) / 1e9
     print(
         f"\n{victim} killed: wheels stopped {first_stop * 1000:.0f} ms after the last valid command"

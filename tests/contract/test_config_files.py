@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from services.common.run_cmd import SERVICES
 from services.common.settings import ConfigError, load_settings
 from services.intention.params import load_params
+from services.registry import BY_NAME, SERVICES
 from services.scenario import load_scenario
 
 CONFIG = Path(__file__).resolve().parents[2] / "config"
@@ -17,8 +17,9 @@ SERVICE_FILES = sorted(p for p in CONFIG.glob("*.yaml") if p.stem != "estimator"
 
 
 def _settings_model(service: str):
-    module = importlib.import_module(SERVICES[service])
-    assert module.main.service_name == service, f"{SERVICES[service]} runs as another name"
+    main_module = BY_NAME[service].main_module
+    module = importlib.import_module(main_module)
+    assert module.main.service_name == service, f"{main_module} runs as another name"
     return module.main.settings_model
 
 
@@ -26,7 +27,7 @@ def _settings_model(service: str):
 def test_service_config_validates(path: Path, monkeypatch):
     for var in [v for v in __import__("os").environ if v.startswith("LFR_")]:
         monkeypatch.delenv(var)
-    assert path.stem in SERVICES, f"{path.name} belongs to no service"
+    assert path.stem in {s.config for s in SERVICES}, f"{path.name} belongs to no service"
     load_settings(_settings_model(path.stem), path.stem, path)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from typing import Any
 
 import pytest
 from pydantic import ValidationError
@@ -33,7 +34,7 @@ def _example(model: type[Message]) -> Message:
     return model.model_validate_json(json.dumps(_fill(schema, defs)))
 
 
-def _fill(schema: dict, defs: dict):
+def _fill(schema: dict[str, Any], defs: dict[str, Any]) -> Any:
     if "$ref" in schema:
         return _fill(defs[schema["$ref"].split("/")[-1]], defs)
     if "anyOf" in schema:
@@ -74,7 +75,7 @@ def test_unknown_fields_are_rejected_and_messages_are_frozen(model):
         model.model_validate_json(json.dumps(data))
     msg = _example(model)
     with pytest.raises(ValidationError):
-        msg.header = HEADER  # type: ignore[misc]
+        msg.header = HEADER  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize("model", MESSAGE_MODELS, ids=lambda m: m.__name__)

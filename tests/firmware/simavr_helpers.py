@@ -71,7 +71,7 @@ class Pump:
         while time.monotonic() < end:
             self.once()
 
-    def until(self, cond, timeout_s: float = 20.0) -> None:  # type: ignore[no-untyped-def]
+    def until(self, cond, timeout_s: float = 20.0) -> None:
         end = time.monotonic() + timeout_s
         while not cond():
             if time.monotonic() > end:

@@ -124,9 +124,10 @@ def test_commands_set_wheel_speeds_and_the_watchdog_stops_them(rig: Rig) -> None
     rig.settle(0.4)  # then silence
     arrival = next(s.cycle for s in rig.p.statuses if s.rx_fed >= fed + 25) / FREQ
     at_rest = [
-        s for s in rig.p.statuses
+        s
+        for s in rig.p.statuses
         if s.cycle / FREQ > arrival and all(d.speed_steps_s == 0.0 for d in s.drivers)
-    ]  # fmt: skip
+    ]
     rest_s = at_rest[0].cycle / FREQ - arrival
     print(f"\nwatchdog: every motor at rest {rest_s * 1e3:.1f} ms (simulated) after the command")
     # Trips 246 ms after the command on the 1 ms clock (4 ms early: clock, one loop pass,
@@ -226,8 +227,7 @@ def test_a_sensor_that_stops_sampling_reports_a_timeout_and_tof_failed(elf: obje
     firmware reports 65535 / status 5 and TOF_FAILED, and the next sample clears both."""
     from tests.firmware.simavr_helpers import ELF
 
-    h = Harness(ELF, HARNESS, speed=SPEED, report_us=1000,
-                extra_args=("--tof-period-us", "150000"))  # fmt: skip
+    h = Harness(ELF, HARNESS, speed=SPEED, report_us=1000, extra_args=("--tof-period-us", "150000"))
     rig = Rig(Pump(h))
     try:
         h.send(link.ranges([(350, 0), (400, 0), (450, 0), (500, 0)]))

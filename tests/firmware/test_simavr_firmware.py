@@ -51,7 +51,7 @@ class Mcu:
             for d in self.decoder.feed(bytes(self.pump.uart[n:])):
                 self.frames.append((cycle, d))
 
-    def until(self, cond, timeout_s: float = 30.0) -> None:  # type: ignore[no-untyped-def]
+    def until(self, cond, timeout_s: float = 30.0) -> None:
         import time
 
         end = time.monotonic() + timeout_s
@@ -118,6 +118,7 @@ def test_ready_is_the_golden_frame_and_telemetry_reencodes_byte_exact(mcu: Mcu) 
     seqs = [d.seq for d in decoded]
     assert seqs == list(range(len(seqs)))  # READY seq 0, then +1 per frame
     last = tele[-1].frame
+    assert isinstance(last, pr.TelemetryFrame)
     assert last.ranges_mm[0] == 350 and last.range_status[0] == 0
     assert last.ranges_mm[1] >= 8190  # out of range: never a distance
     assert last.outrigger == pr.OutriggerState.RETRACTED
@@ -126,8 +127,13 @@ def test_ready_is_the_golden_frame_and_telemetry_reencodes_byte_exact(mcu: Mcu) 
 def test_golden_motion_and_stop_frames_drive_the_l6470s(mcu: Mcu) -> None:
     golden = FRAMES["motion_golden"]
     f = golden["fields"]
-    frame = pr.MotionFrame(f["left_wheel_mm_s"], f["right_wheel_mm_s"], f["lift_mm_s"],
-                           f["arm_mm_s"], pr.Outrigger(f["outrigger"]))  # fmt: skip
+    frame = pr.MotionFrame(
+        f["left_wheel_mm_s"],
+        f["right_wheel_mm_s"],
+        f["lift_mm_s"],
+        f["arm_mm_s"],
+        pr.Outrigger(f["outrigger"]),
+    )
     # The golden frame last, after 0.35 s of the same command (the wheels ramp at their ACC;
     # a repeated seq would be a duplicate, so the earlier ones count up to it).
     for seq in range(golden["seq"] - 160, golden["seq"]):
@@ -229,7 +235,7 @@ def _corrupt(frame: bytes, rng: random.Random) -> bytes:
 
 def test_one_megabyte_of_noise_and_corrupt_frames(mcu: Mcu) -> None:
     rng = random.Random(1234)
-    total, rounds = 0, []
+    total, rounds = 0, list[int]()
     valid_seqs: set[int] = set()
     boots = mcu.pump.last.boots
     seq = 1

@@ -22,14 +22,15 @@ import numpy as np
 import pytest
 import yaml
 
-from schemas.messages import MotionCommand
+from schemas.messages import Behavior, MotionCommand
 from schemas.topics import FOLLOWER_LINK, MOTION_COMMAND, SIM_TRUTH
 from services.common.bus import Bus
 from services.common.clock import now_ns
 from services.common.settings import ZenohSettings
+from services.common.socket_device import SocketDevice
 from services.scenario import load_scenario
 from services.sim_follower import simavr_link as link
-from services.sim_follower.service import Link, SimFollowerSettings, serve
+from services.sim_follower.service import SimFollowerSettings, serve
 from services.sim_follower.simavr_body import SimavrBody
 from services.sim_follower.simavr_process import Harness
 from services.sim_follower.simavr_service import run
@@ -64,11 +65,18 @@ def robot_id() -> str:
 @pytest.fixture
 def open_world(tmp_path: Path) -> Path:
     scenario = {
-        "name": "open", "segments": [{"label": "stop", "duration_s": 60.0,
-                                      "intention": "stop", "force_n": [0, 0, 0],
-                                      "step_length_mm": 100.0}],
+        "name": "open",
+        "segments": [
+            {
+                "label": "stop",
+                "duration_s": 60.0,
+                "intention": "stop",
+                "force_n": [0, 0, 0],
+                "step_length_mm": 100.0,
+            }
+        ],
         "world": {"walls": [{"x0_m": 50, "y0_m": -50, "x1_m": 50, "y1_m": 50}]},
-    }  # fmt: skip
+    }
     path = tmp_path / "open.yaml"
     path.write_text(yaml.safe_dump(scenario))
     return path
@@ -84,9 +92,12 @@ def gateway(hub: str, robot_id: str, port: int) -> subprocess.Popen[bytes]:
         GATEWAY_PORT_URL=f"socket://127.0.0.1:{port}",
     )
     return subprocess.Popen(
-        [sys.executable, "-m", "services.gateway"], cwd=REPO, env=env,
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+        [sys.executable, "-m", "services.gateway"],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
 
 
 class Commander:
@@ -102,10 +113,19 @@ class Commander:
     def _run(self) -> None:
         while not self.stop.is_set():
             t = now_ns()
-            self.pub.put(MotionCommand(
-                header=self.pub.header(t), left_wheel_mps=self.mps, right_wheel_mps=self.mps,
-                lift_mps=0.0, arm_mps=0.0, outrigger="hold", behavior="move",
-                deadline_ns=t + 100_000_000, estimate_seq=None))  # fmt: skip
+            self.pub.put(
+                MotionCommand(
+                    header=self.pub.header(t),
+                    left_wheel_mps=self.mps,
+                    right_wheel_mps=self.mps,
+                    lift_mps=0.0,
+                    arm_mps=0.0,
+                    outrigger="hold",
+                    behavior=Behavior.MOVE,
+                    deadline_ns=t + 100_000_000,
+                    estimate_seq=None,
+                )
+            )
             self.stop.wait(0.02)
 
     def close(self) -> None:
@@ -132,9 +152,15 @@ def test_gateway_drives_the_real_firmware_and_sigkill_stops_the_wheels(
 ) -> None:
     zs = peer_settings(hub)
     port = free_tcp_port()
-    settings = SimFollowerSettings(robot_id=robot_id, zenoh=zs, scenario=str(open_world),
-                                   port=port, truth_hz=100.0, firmware="simavr",
-                                   simavr={"elf": str(elf), "harness": str(HARNESS)})  # fmt: skip
+    settings = SimFollowerSettings(
+        robot_id=robot_id,
+        zenoh=zs,
+        scenario=str(open_world),
+        port=port,
+        truth_hz=100.0,
+        firmware="simavr",
+        simavr={"elf": str(elf), "harness": str(HARNESS)},
+    )
     listener = Bus.open(zs, robot_id, source="listener")
     sim_bus = Bus.open(zs, robot_id, source="sim_follower")
     cmd_bus = Bus.open(zs, robot_id, source="motion")
@@ -144,7 +170,8 @@ def test_gateway_drives_the_real_firmware_and_sigkill_stops_the_wheels(
     try:
         with running(serve, settings, sim_bus):
             wait_for(lambda: moving(truth), timeout_s=30.0)
-            wait_for(lambda: truth.latest().msg.left_wheel_mps >= 0.199)  # at speed
+            # at speed
+            wait_for(lambda: (t := truth.latest()) is not None and t.msg.left_wheel_mps >= 0.199)
             gw.kill()  # SIGKILL: no STOP, the TCP connection just goes
             gw.wait(5)
             after = collect(truth, 0.8)
@@ -176,29 +203,35 @@ def test_mcu_reset_mid_stream_the_gateway_resynchronises(
 ) -> None:
     zs = peer_settings(hub)
     port = free_tcp_port()
-    settings = SimFollowerSettings(robot_id=robot_id, zenoh=zs, scenario=str(open_world),
-                                   port=port, truth_hz=100.0)  # fmt: skip
+    settings = SimFollowerSettings(
+        robot_id=robot_id, zenoh=zs, scenario=str(open_world), port=port, truth_hz=100.0
+    )
     scenario = load_scenario(open_world)
     assert scenario.world is not None
     body = SimavrBody(scenario.world, settings.sim, np.random.default_rng(0), time.monotonic_ns())
     harness = Harness(elf, HARNESS, speed=1.0, report_us=2000)
-    tcp = Link("127.0.0.1", port)
+    tcp = SocketDevice("127.0.0.1", port)
     sim_bus = Bus.open(zs, robot_id, source="sim_follower")
     listener = Bus.open(zs, robot_id, source="listener")
     cmd_bus = Bus.open(zs, robot_id, source="motion")
     truth, status = listener.subscribe(SIM_TRUTH), listener.subscribe(FOLLOWER_LINK)
     stop = threading.Event()
     loop = threading.Thread(
-        target=run, args=(body, harness, tcp, sim_bus.publisher(SIM_TRUTH), stop, 10_000_000,
-                          1, 200_000), daemon=True)  # fmt: skip
+        target=run,
+        args=(body, harness, tcp, sim_bus.publisher(SIM_TRUTH), stop, 10_000_000, 1, 200_000),
+        daemon=True,
+    )
     loop.start()
     gw = gateway(hub, robot_id, port)
     commander = Commander(cmd_bus)
     try:
         wait_for(lambda: moving(truth), timeout_s=30.0)
         harness.send(link.reset())  # a brown-out or a watchdog reset, mid-stream
-        wait_for(lambda: (r := truth.latest()) is not None and r.msg.left_wheel_mps == 0.0,
-                 timeout_s=2.0, period_s=0.002)  # fmt: skip
+        wait_for(
+            lambda: (r := truth.latest()) is not None and r.msg.left_wheel_mps == 0.0,
+            timeout_s=2.0,
+            period_s=0.002,
+        )
         t_reset = time.monotonic()
         wait_for(lambda: moving(truth), timeout_s=10.0)  # READY again, commands flow again
         back_s = time.monotonic() - t_reset

@@ -49,18 +49,37 @@ def pump(sock: socket.socket, dec: pr.Decoder, out: list[pr.Decoded], seconds: f
 
 def test_ready_per_connection_and_a_flood_is_dropped_not_obeyed(elf: Path, tmp_path: Path) -> None:
     scenario = tmp_path / "open.yaml"
-    scenario.write_text(yaml.safe_dump({
-        "name": "open", "segments": [{"label": "stop", "duration_s": 60.0, "intention": "stop",
-                                      "force_n": [0, 0, 0], "step_length_mm": 100.0}],
-        "world": {"walls": [{"x0_m": 50, "y0_m": -50, "x1_m": 50, "y1_m": 50}]}}))  # fmt: skip
+    scenario.write_text(
+        yaml.safe_dump(
+            {
+                "name": "open",
+                "segments": [
+                    {
+                        "label": "stop",
+                        "duration_s": 60.0,
+                        "intention": "stop",
+                        "force_n": [0, 0, 0],
+                        "step_length_mm": 100.0,
+                    }
+                ],
+                "world": {"walls": [{"x0_m": 50, "y0_m": -50, "x1_m": 50, "y1_m": 50}]},
+            }
+        )
+    )
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     hub = Bus.open(ZenohSettings(mode="peer", connect=(), listen=(endpoint,)), source="hub")
     zs = peer_settings(endpoint)
     robot = f"f{time.monotonic_ns() % 10**8}"
     port = free_tcp_port()
-    s = SimFollowerSettings(robot_id=robot, zenoh=zs, scenario=str(scenario), port=port,
-                            truth_hz=100.0, firmware="simavr",
-                            simavr={"elf": str(elf), "harness": str(HARNESS)})  # fmt: skip
+    s = SimFollowerSettings(
+        robot_id=robot,
+        zenoh=zs,
+        scenario=str(scenario),
+        port=port,
+        truth_hz=100.0,
+        firmware="simavr",
+        simavr={"elf": str(elf), "harness": str(HARNESS)},
+    )
     listener = Bus.open(zs, robot, source="listener")
     truth = listener.subscribe(SIM_TRUTH, capacity=10_000)
     try:
@@ -102,8 +121,10 @@ def test_ready_per_connection_and_a_flood_is_dropped_not_obeyed(elf: Path, tmp_p
     finally:
         listener.close()
         hub.close()
-    print(f"\nflood: {sent} bytes in 2 s into the port; {during} sim/truth samples meanwhile;"
-          f" wheels driven {back_s:.1f} s after it ended")  # fmt: skip
+    print(
+        f"\nflood: {sent} bytes in 2 s into the port; {during} sim/truth samples meanwhile;"
+        f" wheels driven {back_s:.1f} s after it ended"
+    )
     assert moving is not None
     assert sent > 200_000  # far beyond the 23 kB the line carries in 2 s
     assert during >= 100  # the service kept publishing (100 Hz) through the flood

@@ -34,7 +34,9 @@ import pytest
 from mcap.reader import make_reader
 from pydantic import ValidationError
 
+from mcapkit.sink import SinkParams
 from schemas.messages import (
+    Behavior,
     DeviceStatus,
     FollowerState,
     ForceSample,
@@ -67,7 +69,6 @@ from services.intention.params import EstimatorParams
 from services.leader_sensor import service as leader_sensor
 from services.motion import service as motion
 from services.recorder import service as recorder
-from services.recorder.sink import SinkParams
 from tests.helpers import running, wait_for
 from tests.integration.test_gateway import FakeFollower
 from tests.integration.test_leader_sensor_service import sim  # noqa: F401  (fixture)
@@ -107,33 +108,58 @@ def _templates(valid: Message, rng: random.Random) -> list[bytes]:
     """Distinct malformed payloads for ``valid``'s model, each derived from a valid document."""
     doc = json.loads(valid.model_dump_json())
     fields = [k for k in doc if k != "header"]
-    out = [b"", b"{", b"}", b"{}", b"null", b"[]", b"42", b'"text"', b"true", b"{'a': 1}",
-           b'{"header": }', b"\xef\xbb\xbf{}", b"\x00" * 16, b"\xff\xfe\xfd",
-           _dump([doc]), _dump(_without(doc, "header")), _dump(doc | {"bogus": 1}),
-           _dump(_replace(doc, ("header", "seq"), -1)),
-           _dump(_replace(doc, ("header", "stamp_ns"), -5)),
-           _dump(_replace(doc, ("header", "stamp_ns"), 2**64 * 10)),
-           _dump(_replace(doc, ("header", "source"), "")),
-           _dump(_replace(doc, ("header", "source"), "x" * 65)),
-           _dump(_replace(doc, ("header",), "not a header")),
-           valid.model_dump_json().encode()[:-1],  # truncated
-           b"[" * 5000 + b"]" * 5000]  # fmt: skip
+    out = [
+        b"",
+        b"{",
+        b"}",
+        b"{}",
+        b"null",
+        b"[]",
+        b"42",
+        b'"text"',
+        b"true",
+        b"{'a': 1}",
+        b'{"header": }',
+        b"\xef\xbb\xbf{}",
+        b"\x00" * 16,
+        b"\xff\xfe\xfd",
+        _dump([doc]),
+        _dump(_without(doc, "header")),
+        _dump(doc | {"bogus": 1}),
+        _dump(_replace(doc, ("header", "seq"), -1)),
+        _dump(_replace(doc, ("header", "stamp_ns"), -5)),
+        _dump(_replace(doc, ("header", "stamp_ns"), 2**64 * 10)),
+        _dump(_replace(doc, ("header", "source"), "")),
+        _dump(_replace(doc, ("header", "source"), "x" * 65)),
+        _dump(_replace(doc, ("header",), "not a header")),
+        valid.model_dump_json().encode()[:-1],  # truncated
+        b"[" * 5000 + b"]" * 5000,
+    ]
     for field in fields:
-        out += [_dump(_without(doc, field)), _dump(_replace(doc, (field,), {"x": [1]})),
-                _dump(_replace(doc, (field,), "wrong type" if not isinstance(doc[field], str)
-                               else 12345))]  # fmt: skip
+        out += [
+            _dump(_without(doc, field)),
+            _dump(_replace(doc, (field,), {"x": [1]})),
+            _dump(
+                _replace(doc, (field,), "wrong type" if not isinstance(doc[field], str) else 12345)
+            ),
+        ]
         if isinstance(doc[field], float | int) and not isinstance(doc[field], bool):
-            out += [_dump(_replace(doc, (field,), math.nan)),
-                    _dump(_replace(doc, (field,), math.inf)),
-                    _dump(_replace(doc, (field,), -math.inf)),
-                    _dump(_replace(doc, (field,), str(doc[field]))),  # lax would coerce it
-                    _dump(_replace(doc, (field,), 1e300)) if isinstance(doc[field], int)
-                    else _dump(_replace(doc, (field,), "1.5"))]  # fmt: skip
+            out += [
+                _dump(_replace(doc, (field,), math.nan)),
+                _dump(_replace(doc, (field,), math.inf)),
+                _dump(_replace(doc, (field,), -math.inf)),
+                _dump(_replace(doc, (field,), str(doc[field]))),  # lax would coerce it
+                _dump(_replace(doc, (field,), 1e300))
+                if isinstance(doc[field], int)
+                else _dump(_replace(doc, (field,), "1.5")),
+            ]
             if isinstance(doc[field], int):  # strict: an integer field refuses 1.0
                 out += [_dump(_replace(doc, (field,), float(doc[field])))]
         if isinstance(doc[field], bool):  # strict: only true/false, not 1 or "true"
-            out += [_dump(_replace(doc, (field,), int(doc[field]))),
-                    _dump(_replace(doc, (field,), json.dumps(doc[field])))]  # fmt: skip
+            out += [
+                _dump(_replace(doc, (field,), int(doc[field]))),
+                _dump(_replace(doc, (field,), json.dumps(doc[field]))),
+            ]
     out += [bytes(rng.randrange(256) for _ in range(rng.randrange(1, 300))) for _ in range(20)]
     return out
 
@@ -142,21 +168,34 @@ def _out_of_range(topic: Topic[Any], doc: dict[str, Any]) -> list[bytes]:
     """Values outside the documented domains of each model's constrained fields."""
     reading = {"position": "front", "distance_m": 1.0, "approach_velocity_mps": 0.0}
     cases: dict[str, list[tuple[tuple[str, ...], Any]]] = {
-        "leader/step_length": [(("markers_found",), 3), (("markers_found",), -1),
-                               (("step_length_mm",), -10.0)],
-        "follower/obstacle": [(("sensors",), [{"position": "up", "distance_m": 1.0,
-                                               "approach_velocity_mps": 0.0}]),
-                              (("sensors",), [{"position": "front", "distance_m": -1.0,
-                                               "approach_velocity_mps": 0.0}] * 1),
-                              (("sensors",), [reading] * 9)],
+        "leader/step_length": [
+            (("markers_found",), 3),
+            (("markers_found",), -1),
+            (("step_length_mm",), -10.0),
+        ],
+        "follower/obstacle": [
+            (("sensors",), [{"position": "up", "distance_m": 1.0, "approach_velocity_mps": 0.0}]),
+            (
+                ("sensors",),
+                [{"position": "front", "distance_m": -1.0, "approach_velocity_mps": 0.0}] * 1,
+            ),
+            (("sensors",), [reading] * 9),
+        ],
         "follower/state": [(("fault_bits",), 0x10000), (("uptime_ms",), -1)],
-        "intention/estimate": [(("movement",), 1.5), (("behavior",), "fly"),
-                               (("oldest_input_age_s",), -0.1)],
-        "motion/command": [(("left_wheel_mps",), 2.5), (("arm_mps",), -1.5),
-                           (("outrigger",), "sideways"), (("deadline_ns",), -1)],
+        "intention/estimate": [
+            (("movement",), 1.5),
+            (("behavior",), "fly"),
+            (("oldest_input_age_s",), -0.1),
+        ],
+        "motion/command": [
+            (("left_wheel_mps",), 2.5),
+            (("arm_mps",), -1.5),
+            (("outrigger",), "sideways"),
+            (("deadline_ns",), -1),
+        ],
         "operator/zero_force": [(("samples",), 0), (("samples",), 100_001)],
         "leader/force": [(("samples_averaged",), 0), (("status",), {"on_fire": True})],
-    }  # fmt: skip
+    }
     return [_dump(_replace(doc, path, value)) for path, value in cases.get(topic.suffix, [])]
 
 
@@ -228,8 +267,9 @@ def _drained(inbox: Inbox[Any], expected_received: int) -> bool:
     return inbox.received >= expected_received and inbox.pending() == 0
 
 
-def flood(sender: Bus, inbox: Inbox[Any], valid: Message,
-          send_valid: Callable[[int], Callable[[], bool]]) -> FloodResult:  # fmt: skip
+def flood(
+    sender: Bus, inbox: Inbox[Any], valid: Message, send_valid: Callable[[int], Callable[[], bool]]
+) -> FloodResult:
     """Put the malformed set at ``inbox``'s key in bursts; after each, valid traffic.
 
     ``send_valid(round)`` publishes that round's valid traffic (one message on the flooded
@@ -248,9 +288,14 @@ def flood(sender: Bus, inbox: Inbox[Any], valid: Message,
         want = base_received + min(at + BURST, len(payloads)) + sent_valid
         wait_for(lambda: _drained(inbox, want), timeout_s=20)  # noqa: B023 (called at once)
         wait_for(acted, timeout_s=5)
-    return FloodResult(len(payloads), sent_valid, inbox.invalid - base_invalid,
-                       inbox.dropped - base_dropped, inbox.received - base_received,
-                       time.monotonic() - start_s)  # fmt: skip
+    return FloodResult(
+        len(payloads),
+        sent_valid,
+        inbox.invalid - base_invalid,
+        inbox.dropped - base_dropped,
+        inbox.received - base_received,
+        time.monotonic() - start_s,
+    )
 
 
 def assert_accounted(result: FloodResult) -> None:
@@ -291,14 +336,23 @@ class Pub(Publisher[Any]):
         self._bus = bus
 
     def put(self, msg: Any) -> None:
-        self._bus.put_raw(self.key, msg.model_dump_json().encode(),
-                          f"{JSON};{self.topic.schema_name}", block=True)  # fmt: skip
+        self._bus.put_raw(
+            self.key, msg.model_dump_json().encode(), f"{JSON};{self.topic.schema_name}", block=True
+        )
         self.sent += 1
 
 
 def force_msg(pub: Publisher[ForceSample], fx: float = 12.0) -> ForceSample:
-    return ForceSample(header=pub.header(), fx_n=fx, fy_n=0.0, fz_n=0.0, mx_nm=0.0, my_nm=0.0,
-                       mz_nm=0.0, valid=True)  # fmt: skip
+    return ForceSample(
+        header=pub.header(),
+        fx_n=fx,
+        fy_n=0.0,
+        fz_n=0.0,
+        mx_nm=0.0,
+        my_nm=0.0,
+        mz_nm=0.0,
+        valid=True,
+    )
 
 
 def step_msg(pub: Publisher[StepLength]) -> StepLength:
@@ -312,24 +366,50 @@ def obstacle_msg(pub: Publisher[ObstacleState]) -> ObstacleState:
 
 def estimate_msg(pub: Publisher[IntentionEstimate]) -> IntentionEstimate:
     return IntentionEstimate(
-        header=pub.header(), movement=0.8, arm=-0.5, risk=0.0, movement_corrected=0.8,
-        arm_corrected=-0.5, risk_corrected=0.0, behavior="move", raw_behavior="move",
-        stale=False, force_stamp_ns=None, step_length_stamp_ns=None, obstacle_stamp_ns=None,
+        header=pub.header(),
+        movement=0.8,
+        arm=-0.5,
+        risk=0.0,
+        movement_corrected=0.8,
+        arm_corrected=-0.5,
+        risk_corrected=0.0,
+        behavior=Behavior.MOVE,
+        raw_behavior=Behavior.MOVE,
+        stale=False,
+        force_stamp_ns=None,
+        step_length_stamp_ns=None,
+        obstacle_stamp_ns=None,
         oldest_input_age_s=0.0,
-    )  # fmt: skip
+    )
 
 
 def state_msg(pub: Publisher[FollowerState]) -> FollowerState:
-    return FollowerState(header=pub.header(), left_wheel_mps=0.0, right_wheel_mps=0.0,
-                         lift_position_m=0.0, arm_position_m=0.0, outriggers_deployed=False,
-                         watchdog_tripped=False, fault_bits=0, uptime_ms=1)  # fmt: skip
+    return FollowerState(
+        header=pub.header(),
+        left_wheel_mps=0.0,
+        right_wheel_mps=0.0,
+        lift_position_m=0.0,
+        arm_position_m=0.0,
+        outriggers_deployed=False,
+        watchdog_tripped=False,
+        fault_bits=0,
+        uptime_ms=1,
+    )
 
 
 def command_msg(pub: Publisher[MotionCommand], left_mps: float) -> MotionCommand:
     now = now_ns()
-    return MotionCommand(header=pub.header(now), left_wheel_mps=left_mps, right_wheel_mps=0.1,
-                         lift_mps=0.0, arm_mps=0.0, outrigger="hold", behavior="move",
-                         deadline_ns=now + 200_000_000, estimate_seq=None)  # fmt: skip
+    return MotionCommand(
+        header=pub.header(now),
+        left_wheel_mps=left_mps,
+        right_wheel_mps=0.1,
+        lift_mps=0.0,
+        arm_mps=0.0,
+        outrigger="hold",
+        behavior=Behavior.MOVE,
+        deadline_ns=now + 200_000_000,
+        estimate_seq=None,
+    )
 
 
 def wait_quietly(predicate: Callable[[], bool], timeout_s: float = 0.2) -> bool:
@@ -355,8 +435,12 @@ def test_intention_survives_a_flood_on_each_key(make_bus, robot_id, zenoh_settin
     spy = spy_on(service_bus)
     estimates = watcher.subscribe(ESTIMATE, capacity=100_000)
     force, step, obstacle = (Pub(sender, t) for t in (FORCE, STEP_LENGTH, OBSTACLE))
-    settings = intention.IntentionSettings(robot_id=robot_id, zenoh=zenoh_settings, rate_hz=100.0,
-                                           estimator=EstimatorParams(use_history=False))
+    settings = intention.IntentionSettings(
+        robot_id=robot_id,
+        zenoh=zenoh_settings,
+        rate_hz=100.0,
+        estimator=EstimatorParams(use_history=False),
+    )
     got: list[IntentionEstimate] = []
 
     def send_valid(_rnd: int) -> Callable[[], bool]:
@@ -366,8 +450,10 @@ def test_intention_survives_a_flood_on_each_key(make_bus, robot_id, zenoh_settin
         stamps = tuple(m.header.stamp_ns for m in msgs)
         return lambda: any(
             (e.force_stamp_ns, e.step_length_stamp_ns, e.obstacle_stamp_ns) == stamps
-            and e.behavior == "move" and not e.stale for e in seen(estimates, got)
-        )  # fmt: skip
+            and e.behavior == "move"
+            and not e.stale
+            for e in seen(estimates, got)
+        )
 
     with running(intention.serve, settings, service_bus):
         wait_inboxes(spy, ("leader/force", "leader/step_length", "follower/obstacle"))
@@ -375,13 +461,17 @@ def test_intention_survives_a_flood_on_each_key(make_bus, robot_id, zenoh_settin
         wait_subscribed(sender, inbox)
         wait_for(send_valid(-1))
         makers: dict[Topic[Any], Callable[[Any], Message]] = {
-            FORCE: force_msg, STEP_LENGTH: step_msg, OBSTACLE: obstacle_msg}  # fmt: skip
+            FORCE: force_msg,
+            STEP_LENGTH: step_msg,
+            OBSTACLE: obstacle_msg,
+        }
         result = flood(sender, inbox, makers[topic](Pub(sender, topic)), send_valid)
     assert_accounted(result)
 
 
-@pytest.mark.parametrize("topic", [ESTIMATE, FORCE, OBSTACLE, FOLLOWER_STATE],
-                         ids=lambda t: t.suffix)  # fmt: skip
+@pytest.mark.parametrize(
+    "topic", [ESTIMATE, FORCE, OBSTACLE, FOLLOWER_STATE], ids=lambda t: t.suffix
+)
 def test_motion_survives_a_flood_on_each_key(make_bus, robot_id, zenoh_settings, topic):
     watcher, sender, service_bus = make_bus("watcher"), make_bus("inputs"), make_bus("motion")
     spy = spy_on(service_bus)
@@ -398,14 +488,19 @@ def test_motion_survives_a_flood_on_each_key(make_bus, robot_id, zenoh_settings,
         obstacle.put(obstacle_msg(obstacle))
         state.put(state_msg(state))
         return lambda: any(
-            c.estimate_seq == estimate.header.seq and c.behavior == "move"
-            and not c.emergency_stop and c.left_wheel_mps > 0 for c in seen(commands, got)
-        )  # fmt: skip
+            c.estimate_seq == estimate.header.seq
+            and c.behavior == "move"
+            and not c.emergency_stop
+            and c.left_wheel_mps > 0
+            for c in seen(commands, got)
+        )
 
     valid: dict[Topic[Any], Callable[[], Message]] = {
-        ESTIMATE: lambda: estimate_msg(est), FORCE: lambda: force_msg(force),
-        OBSTACLE: lambda: obstacle_msg(obstacle), FOLLOWER_STATE: lambda: state_msg(state),
-    }  # fmt: skip
+        ESTIMATE: lambda: estimate_msg(est),
+        FORCE: lambda: force_msg(force),
+        OBSTACLE: lambda: obstacle_msg(obstacle),
+        FOLLOWER_STATE: lambda: state_msg(state),
+    }
     with running(motion.serve, settings, service_bus):
         wait_inboxes(spy, tuple(t.suffix for t in motion.SUBSCRIBES))
         inbox = spy.inboxes[topic.suffix]
@@ -424,14 +519,16 @@ def test_gateway_survives_a_flood_on_motion_command(make_bus, robot_id, zenoh_se
     sender, service_bus = make_bus("motion"), make_bus("gateway")
     spy = spy_on(service_bus)
     pub = Pub(sender, MOTION_COMMAND)
-    settings = gateway.GatewaySettings(robot_id=robot_id, zenoh=zenoh_settings,
-                                       port_url=f"socket://127.0.0.1:{follower.port}")
+    settings = gateway.GatewaySettings(
+        robot_id=robot_id, zenoh=zenoh_settings, port_url=f"socket://127.0.0.1:{follower.port}"
+    )
 
     def send_valid(rnd: int) -> Callable[[], bool]:
         left_mps = round(0.01 * (rnd + 2), 3)  # a distinct speed per round, to find its frame
         pub.put(command_msg(pub, left_mps))
-        return lambda: any(abs(f.left_wheel_mm_s - left_mps * 1000) < 1e-3
-                           for f in motion_frames(follower))  # fmt: skip
+        return lambda: any(
+            abs(f.left_wheel_mm_s - left_mps * 1000) < 1e-3 for f in motion_frames(follower)
+        )
 
     try:
         with running(gateway.serve, settings, service_bus):
@@ -453,7 +550,8 @@ def test_leader_sensor_survives_a_flood_on_zero_force(make_bus, robot_id, zenoh_
     status = watcher.subscribe(FORCE_STATUS)
     zero = Pub(sender, ZERO_FORCE)
     settings = leader_sensor.LeaderSensorSettings(
-        robot_id=robot_id, zenoh=zenoh_settings, port=sim.url, status_period_s=0.05)
+        robot_id=robot_id, zenoh=zenoh_settings, port=sim.url, status_period_s=0.05
+    )
     statuses: list[DeviceStatus] = []
     requests = {"n": 0}
 
@@ -471,8 +569,9 @@ def test_leader_sensor_survives_a_flood_on_zero_force(make_bus, robot_id, zenoh_
         result = flood(sender, inbox, ZeroRequest(header=zero.header()), send_valid)
         flowing = wait_for(lambda: forces.poll(), timeout_s=2)
         latest = [s for s in seen(status, statuses) if "invalid_bus_messages" in s.counters]
-        wait_for(lambda: seen(status, statuses)[-1].counters.get("invalid_bus_messages")
-                 == inbox.invalid)  # fmt: skip
+        wait_for(
+            lambda: seen(status, statuses)[-1].counters.get("invalid_bus_messages") == inbox.invalid
+        )
     assert_accounted(result)
     assert flowing and latest
 
@@ -492,11 +591,11 @@ def _recorded(directory: Path) -> dict[str, int]:
 def _record_flood(make_bus, robot_id, zenoh_settings, tmp_path, payloads: list[bytes]):
     sender, service_bus = make_bus("flooder"), make_bus("recorder")
     settings = recorder.RecorderSettings(
-        robot_id=robot_id, zenoh=zenoh_settings,
+        robot_id=robot_id,
+        zenoh=zenoh_settings,
         sink=SinkParams(directory=tmp_path, chunk_max_age_ns=100_000_000),
-    )  # fmt: skip
-    encodings = (JSON, f"{JSON};ForceSample", f"{JSON};NoSuchModel", "text/plain",
-                 "zenoh/bytes")  # fmt: skip
+    )
+    encodings = (JSON, f"{JSON};ForceSample", f"{JSON};NoSuchModel", "text/plain", "zenoh/bytes")
     keys = [t.key(robot_id) for t in (FORCE, MOTION_COMMAND, ZERO_FORCE)] + [
         f"lfr/{robot_id}/made/up/key"
     ]
@@ -518,28 +617,40 @@ def _record_flood(make_bus, robot_id, zenoh_settings, tmp_path, payloads: list[b
 
 
 def test_recorder_keeps_recording_through_a_flood(make_bus, robot_id, zenoh_settings, tmp_path):
-    payloads = [p for t in (FORCE, MOTION_COMMAND, ZERO_FORCE)
-                for p in malformed(t, _valid_for(t), FLOOD_COUNT // 3)
-                if not p.startswith(b"[[[")]  # fmt: skip
-    sent, recorded, counters = _record_flood(make_bus, robot_id, zenoh_settings, tmp_path,
-                                             payloads)  # fmt: skip
+    payloads = [
+        p
+        for t in (FORCE, MOTION_COMMAND, ZERO_FORCE)
+        for p in malformed(t, _valid_for(t), FLOOD_COUNT // 3)
+        if not p.startswith(b"[[[")
+    ]
+    sent, recorded, counters = _record_flood(make_bus, robot_id, zenoh_settings, tmp_path, payloads)
     assert counters["dropped"] == 0
     assert {k: recorded.get(k, 0) for k in sent} == sent
 
 
 def test_recorder_survives_deeply_nested_json(make_bus, robot_id, zenoh_settings, tmp_path):
-    sent, recorded, _ = _record_flood(make_bus, robot_id, zenoh_settings, tmp_path,
-                                      [b"[" * 100_000 + b"]" * 100_000])  # fmt: skip
+    sent, recorded, _ = _record_flood(
+        make_bus, robot_id, zenoh_settings, tmp_path, [b"[" * 100_000 + b"]" * 100_000]
+    )
     assert {k: recorded.get(k, 0) for k in sent} == sent
 
 
 def _valid_for(topic: Topic[Any]) -> Message:
     header = Header(**_header())
     if topic is FORCE:
-        return ForceSample(header=header, fx_n=1.0, fy_n=0.0, fz_n=0.0, mx_nm=0.0, my_nm=0.0,
-                           mz_nm=0.0, valid=True)  # fmt: skip
+        return ForceSample(
+            header=header, fx_n=1.0, fy_n=0.0, fz_n=0.0, mx_nm=0.0, my_nm=0.0, mz_nm=0.0, valid=True
+        )
     if topic is MOTION_COMMAND:
-        return MotionCommand(header=header, left_wheel_mps=0.1, right_wheel_mps=0.1,
-                             lift_mps=0.0, arm_mps=0.0, outrigger="hold", behavior="move",
-                             deadline_ns=header.stamp_ns + 1, estimate_seq=None)  # fmt: skip
+        return MotionCommand(
+            header=header,
+            left_wheel_mps=0.1,
+            right_wheel_mps=0.1,
+            lift_mps=0.0,
+            arm_mps=0.0,
+            outrigger="hold",
+            behavior=Behavior.MOVE,
+            deadline_ns=header.stamp_ns + 1,
+            estimate_seq=None,
+        )
     return ZeroRequest(header=header)

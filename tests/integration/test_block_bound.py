@@ -33,27 +33,31 @@ time.sleep(600)
 
 def test_a_put_waits_at_most_the_bound_behind_a_frozen_subscriber(make_bus, robot_id, hub_endpoint):
     key = f"lfr/{robot_id}/bulk"
-    child = subprocess.Popen([sys.executable, "-c", _SUBSCRIBER, hub_endpoint, robot_id, key],
-                             stdout=subprocess.PIPE)  # fmt: skip
-    try:
-        assert child.stdout is not None and child.stdout.readline().strip() == b"ready"
-        bus = make_bus("bulk")
-        pub = bus.session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK)
-        wait_for(lambda: pub.matching_status.matching, timeout_s=10)
-        os.kill(child.pid, signal.SIGSTOP)
-        longest_s, end = 0.0, time.monotonic() + 30.0
-        while time.monotonic() < end and pub.matching_status.matching:
+    # The with block closes the child's pipe and reaps it, whatever the test does.
+    with subprocess.Popen(
+        [sys.executable, "-c", _SUBSCRIBER, hub_endpoint, robot_id, key], stdout=subprocess.PIPE
+    ) as child:
+        try:
+            assert child.stdout is not None and child.stdout.readline().strip() == b"ready"
+            bus = make_bus("bulk")
+            pub = bus.session.declare_publisher(
+                key, congestion_control=zenoh.CongestionControl.BLOCK
+            )
+            wait_for(lambda: pub.matching_status.matching, timeout_s=10)
+            os.kill(child.pid, signal.SIGSTOP)
+            longest_s, end = 0.0, time.monotonic() + 30.0
+            while time.monotonic() < end and pub.matching_status.matching:
+                start = time.monotonic()
+                pub.put(PAYLOAD)
+                longest_s = max(longest_s, time.monotonic() - start)
+            bound_s = BLOCK_WAIT_BEFORE_CLOSE_US / 1e6
+            print(f"longest put {longest_s:.3f} s with the bound at {bound_s:g} s")
+            assert not pub.matching_status.matching  # zenoh gave the frozen peer up
+            assert 0.5 * bound_s <= longest_s <= bound_s + 0.5  # it blocked, and only that long
             start = time.monotonic()
-            pub.put(PAYLOAD)
-            longest_s = max(longest_s, time.monotonic() - start)
-        bound_s = BLOCK_WAIT_BEFORE_CLOSE_US / 1e6
-        print(f"longest put {longest_s:.3f} s with the bound at {bound_s:g} s")
-        assert not pub.matching_status.matching  # zenoh gave the frozen peer up
-        assert 0.5 * bound_s <= longest_s <= bound_s + 0.5  # it blocked, and only that long
-        start = time.monotonic()
-        for _ in range(100):
-            pub.put(PAYLOAD)
-        assert time.monotonic() - start < 1.0  # the loop goes on at full speed
-    finally:
-        child.kill()
-        child.wait(10)
+            for _ in range(100):
+                pub.put(PAYLOAD)
+            assert time.monotonic() - start < 1.0  # the loop goes on at full speed
+        finally:
+            child.kill()
+            child.wait(10)

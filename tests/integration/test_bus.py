@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from schemas.messages import ForceSample, StepLength
 from schemas.topics import FORCE, STEP_LENGTH
 from tests.helpers import wait_for
@@ -17,7 +19,7 @@ def test_typed_round_trip_keeps_order_and_sequence(make_bus, robot_id):
     sub_bus, pub_bus = make_bus("sub"), make_bus("pub")
     inbox = sub_bus.subscribe(FORCE)
     pub = pub_bus.publisher(FORCE)
-    got: list = []
+    got: list[Any] = []
 
     def send_until_heard():
         pub.put(_force(pub, -1.0))
@@ -50,7 +52,7 @@ def test_invalid_payloads_are_counted_and_dropped_while_valid_ones_flow(make_bus
     for payload in bad:
         pub_bus.put_raw(key, payload, "application/json")
         pub.put(valid(200.0))
-    heard: list = []
+    heard: list[Any] = []
     after = lambda: [r for r in heard if r.msg.step_length_mm == 200.0]  # noqa: E731
     wait_for(lambda: heard.extend(inbox.poll()) or len(after()) >= len(bad))
     assert len(after()) == len(bad)
@@ -62,7 +64,7 @@ def test_publisher_rejects_wrong_model(make_bus):
     pub = bus.publisher(FORCE)
     wrong = StepLength(header=pub.header(), step_length_mm=1.0, markers_found=2, valid=True)
     try:
-        pub.put(wrong)  # type: ignore[arg-type]
+        pub.put(wrong)
     except TypeError as exc:
         assert "ForceSample" in str(exc)
     else:

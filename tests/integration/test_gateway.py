@@ -7,10 +7,11 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
+from typing import TypeVar
 
 import pytest
 
-from schemas.messages import DeviceStatus, MotionCommand, ObstacleState, RangeReadings
+from schemas.messages import Behavior, DeviceStatus, MotionCommand, ObstacleState, RangeReadings
 from schemas.topics import FOLLOWER_LINK, FOLLOWER_STATE, MOTION_COMMAND, OBSTACLE, RANGES
 from services.common.bus import Bus
 from services.common.clock import now_ns
@@ -18,6 +19,8 @@ from services.common.settings import ZenohSettings
 from services.gateway import protocol as pr
 from services.gateway.service import NAME, GatewaySettings, serve
 from tests.helpers import running, wait_for
+
+_F = TypeVar("_F", bound=pr.Frame)
 
 
 class FakeFollower:
@@ -35,7 +38,7 @@ class FakeFollower:
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
-    def frames(self, kind: type) -> list[pr.Frame]:
+    def frames(self, kind: type[_F]) -> list[_F]:
         return [f for _, f in list(self.received) if isinstance(f, kind)]
 
     def drop(self) -> None:
@@ -80,9 +83,18 @@ class FakeFollower:
                 pass
             uptime += 20
             seq = pr.next_seq(seq)
-            t = pr.TelemetryFrame(self.ranges, self.status, 100.0, -100.0, 50.0, 2.0,
-                                  pr.OutriggerState.DEPLOYED, pr.Fault.WATCHDOG_TRIPPED,
-                                  uptime, 0)  # fmt: skip
+            t = pr.TelemetryFrame(
+                self.ranges,
+                self.status,
+                100.0,
+                -100.0,
+                50.0,
+                2.0,
+                pr.OutriggerState.DEPLOYED,
+                pr.Fault.WATCHDOG_TRIPPED,
+                uptime,
+                0,
+            )
             conn.sendall(pr.encode(t, seq))
 
 
@@ -104,9 +116,17 @@ def settings_for(robot_id: str, zenoh: ZenohSettings, port: int) -> GatewaySetti
 
 def command(pub, deadline_in_s: float = 0.1, left: float = 0.25) -> MotionCommand:
     now = now_ns()
-    return MotionCommand(header=pub.header(now), left_wheel_mps=left, right_wheel_mps=-0.25,
-                         lift_mps=0.01, arm_mps=0.0, outrigger="deploy", behavior="move",
-                         deadline_ns=now + int(deadline_in_s * 1e9), estimate_seq=None)  # fmt: skip
+    return MotionCommand(
+        header=pub.header(now),
+        left_wheel_mps=left,
+        right_wheel_mps=-0.25,
+        lift_mps=0.01,
+        arm_mps=0.0,
+        outrigger="deploy",
+        behavior=Behavior.MOVE,
+        deadline_ns=now + int(deadline_in_s * 1e9),
+        estimate_seq=None,
+    )
 
 
 def last_status(inbox) -> DeviceStatus | None:
@@ -115,9 +135,11 @@ def last_status(inbox) -> DeviceStatus | None:
 
 
 def test_forwards_commands_and_publishes_telemetry(
-    make_bus: Callable[[str], Bus], robot_id: str, zenoh_settings: ZenohSettings,
+    make_bus: Callable[[str], Bus],
+    robot_id: str,
+    zenoh_settings: ZenohSettings,
     follower: FakeFollower,
-) -> None:  # fmt: skip
+) -> None:
     probe = make_bus("probe")
     ranges, obstacle = probe.subscribe(RANGES), probe.subscribe(OBSTACLE)
     state, status = probe.subscribe(FOLLOWER_STATE), probe.subscribe(FOLLOWER_LINK)
@@ -144,17 +166,26 @@ def test_forwards_commands_and_publishes_telemetry(
         # the stream ends: STOP follows within the stale limit (+ poll and transport slack)
         n_stop = len(follower.frames(pr.StopFrame))
         t_last = time.monotonic()
-        stop_at = wait_for(lambda: next((t for t, fr in list(follower.received)
-                                         if isinstance(fr, pr.StopFrame) and t > t_last),
-                                        None))  # fmt: skip
+        stop_at = wait_for(
+            lambda: next(
+                (
+                    t
+                    for t, fr in list(follower.received)
+                    if isinstance(fr, pr.StopFrame) and t > t_last
+                ),
+                None,
+            )
+        )
         assert stop_at - t_last < 0.25
         assert len(follower.frames(pr.StopFrame)) > n_stop
 
 
 def test_late_commands_are_dropped(
-    make_bus: Callable[[str], Bus], robot_id: str, zenoh_settings: ZenohSettings,
+    make_bus: Callable[[str], Bus],
+    robot_id: str,
+    zenoh_settings: ZenohSettings,
     follower: FakeFollower,
-) -> None:  # fmt: skip
+) -> None:
     status = make_bus("probe").subscribe(FOLLOWER_LINK)
     motion = make_bus("motion")
     pub = motion.publisher(MOTION_COMMAND)
@@ -168,9 +199,11 @@ def test_late_commands_are_dropped(
 
 
 def test_lost_link_reports_fault_and_reconnects(
-    make_bus: Callable[[str], Bus], robot_id: str, zenoh_settings: ZenohSettings,
+    make_bus: Callable[[str], Bus],
+    robot_id: str,
+    zenoh_settings: ZenohSettings,
     follower: FakeFollower,
-) -> None:  # fmt: skip
+) -> None:
     status = make_bus("probe").subscribe(FOLLOWER_LINK)
     seen: list[str] = []
 
@@ -188,8 +221,10 @@ def test_lost_link_reports_fault_and_reconnects(
 
 
 def test_no_port_reports_reconnecting_with_backoff(
-    make_bus: Callable[[str], Bus], robot_id: str, zenoh_settings: ZenohSettings,
-) -> None:  # fmt: skip
+    make_bus: Callable[[str], Bus],
+    robot_id: str,
+    zenoh_settings: ZenohSettings,
+) -> None:
     status = make_bus("probe").subscribe(FOLLOWER_LINK)
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -200,8 +235,10 @@ def test_no_port_reports_reconnecting_with_backoff(
 
 
 def test_commands_without_a_running_link_are_not_counted_as_forwarded(
-    make_bus: Callable[[str], Bus], robot_id: str, zenoh_settings: ZenohSettings,
-) -> None:  # fmt: skip
+    make_bus: Callable[[str], Bus],
+    robot_id: str,
+    zenoh_settings: ZenohSettings,
+) -> None:
     status = make_bus("probe").subscribe(FOLLOWER_LINK)
     pub = make_bus("motion").publisher(MOTION_COMMAND)
     with socket.socket() as s:
@@ -212,15 +249,20 @@ def test_commands_without_a_running_link_are_not_counted_as_forwarded(
             for _ in range(5):
                 pub.put(command(pub, deadline_in_s=1.0))
                 time.sleep(0.02)
-            msg = wait_for(lambda: (m := last_status(status))
-                           and m.counters.get("dropped_link_down", 0) >= 5 and m)  # fmt: skip
+            msg = wait_for(
+                lambda: (
+                    (m := last_status(status)) and m.counters.get("dropped_link_down", 0) >= 5 and m
+                )
+            )
             assert msg.counters["forwarded"] == 0
 
 
 def test_malformed_commands_counted_and_dropped(
-    make_bus: Callable[[str], Bus], robot_id: str, zenoh_settings: ZenohSettings,
+    make_bus: Callable[[str], Bus],
+    robot_id: str,
+    zenoh_settings: ZenohSettings,
     follower: FakeFollower,
-) -> None:  # fmt: skip
+) -> None:
     status = make_bus("probe").subscribe(FOLLOWER_LINK)
     motion = make_bus("motion")
     pub = motion.publisher(MOTION_COMMAND)
@@ -235,15 +277,25 @@ def test_malformed_commands_counted_and_dropped(
 
 
 def stamped_command(pub, stamp_ns: int, deadline_ns: int, left: float) -> MotionCommand:
-    return MotionCommand(header=pub.header(stamp_ns), left_wheel_mps=left, right_wheel_mps=0.0,
-                         lift_mps=0.0, arm_mps=0.0, outrigger="hold", behavior="move",
-                         deadline_ns=deadline_ns, estimate_seq=None)  # fmt: skip
+    return MotionCommand(
+        header=pub.header(stamp_ns),
+        left_wheel_mps=left,
+        right_wheel_mps=0.0,
+        lift_mps=0.0,
+        arm_mps=0.0,
+        outrigger="hold",
+        behavior=Behavior.MOVE,
+        deadline_ns=deadline_ns,
+        estimate_seq=None,
+    )
 
 
 def test_fresh_gateway_forwards_no_stale_or_future_command_and_is_not_locked_out(
-    make_bus: Callable[[str], Bus], robot_id: str, zenoh_settings: ZenohSettings,
+    make_bus: Callable[[str], Bus],
+    robot_id: str,
+    zenoh_settings: ZenohSettings,
     follower: FakeFollower,
-) -> None:  # fmt: skip
+) -> None:
     """Stamped 1 s ago with a deadline an hour away, or 10 s ahead: none reaches the
     follower; fresh commands right after the future one do (no lock-out)."""
     probe = make_bus("probe")
@@ -266,6 +318,11 @@ def test_fresh_gateway_forwards_no_stale_or_future_command_and_is_not_locked_out
         time.sleep(0.2)
         speeds = {f.left_wheel_mm_s for f in follower.frames(pr.MotionFrame)}
         assert speeds == {300.0}, speeds
-        wait_for(lambda: (s := last_status(status)) is not None
-                 and s.counters.get("dropped_stale") == 10
-                 and s.counters.get("dropped_future") == 10, timeout_s=3.0)  # fmt: skip
+        wait_for(
+            lambda: (
+                (s := last_status(status)) is not None
+                and s.counters.get("dropped_stale") == 10
+                and s.counters.get("dropped_future") == 10
+            ),
+            timeout_s=3.0,
+        )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import pytest
 
@@ -62,7 +63,7 @@ def _settings(robot_id, zenoh_settings, **kw) -> IntentionSettings:
 
 
 def _drain_until(inbox, predicate, timeout_s=5.0):
-    seen: list = []
+    seen: list[Any] = []
     wait_for(
         lambda: seen.extend(r.msg for r in inbox.poll()) or any(map(predicate, seen)), timeout_s
     )

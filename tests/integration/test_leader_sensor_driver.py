@@ -11,19 +11,25 @@ import pytest
 
 from services.leader_sensor import leptrino as lp
 from services.leader_sensor.driver import LeptrinoDriver, PortLost, open_port
-from services.leader_sensor.sim_device import SimServer, control_command
-from services.leader_sensor.sim_sensor import SimSensor
 from services.scenario import Scenario
+from services.sim_leptrino.control import control_command
+from services.sim_leptrino.sensor import SimSensor
+from services.sim_leptrino.service import SimServer
 
 SCENARIO = Scenario.model_validate(
     {
         "name": "hold",
         "segments": [
-            {"label": "push", "duration_s": 10.0, "intention": "move",
-             "force_n": [50.0, 0.0, -10.0], "step_length_mm": 0.0},
+            {
+                "label": "push",
+                "duration_s": 10.0,
+                "intention": "move",
+                "force_n": [50.0, 0.0, -10.0],
+                "step_length_mm": 0.0,
+            },
         ],
     }
-)  # fmt: skip
+)
 
 
 @contextmanager

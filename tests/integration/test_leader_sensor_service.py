@@ -14,21 +14,31 @@ from schemas.messages import DeviceStatus, ForceSample, ZeroRequest
 from schemas.topics import FORCE, FORCE_STATUS, ZERO_FORCE
 from services.leader_sensor.processing import ProcessingParams
 from services.leader_sensor.service import NAME, LeaderSensorSettings, serve
-from services.leader_sensor.sim_device import SimServer
-from services.leader_sensor.sim_sensor import SimSensor
 from services.scenario import load_scenario
+from services.sim_leptrino.sensor import SimSensor
+from services.sim_leptrino.service import SimServer
 from tests.helpers import free_tcp_port, running, wait_for
 
 # Hands off for the zeroing window, then a steady push of 100 N forward and 20 N left.
 SCENARIO = {
     "name": "push",
     "segments": [
-        {"label": "rest", "duration_s": 0.4, "intention": "stop",
-         "force_n": [0.0, 0.0, 0.0], "step_length_mm": 0.0},
-        {"label": "push", "duration_s": 60.0, "intention": "move",
-         "force_n": [100.0, 20.0, 0.0], "step_length_mm": 300.0},
+        {
+            "label": "rest",
+            "duration_s": 0.4,
+            "intention": "stop",
+            "force_n": [0.0, 0.0, 0.0],
+            "step_length_mm": 0.0,
+        },
+        {
+            "label": "push",
+            "duration_s": 60.0,
+            "intention": "move",
+            "force_n": [100.0, 20.0, 0.0],
+            "step_length_mm": 300.0,
+        },
     ],
-}  # fmt: skip
+}
 
 
 @pytest.fixture
@@ -46,9 +56,14 @@ def sim(tmp_path: Path) -> Iterator[SimServer]:
 
 def settings_for(robot_id, zenoh_settings, port: str, **kw) -> LeaderSensorSettings:
     return LeaderSensorSettings(
-        robot_id=robot_id, zenoh=zenoh_settings, port=port, status_period_s=0.2,
-        backoff_initial_s=0.05, backoff_max_s=0.2, **kw,
-    )  # fmt: skip
+        robot_id=robot_id,
+        zenoh=zenoh_settings,
+        port=port,
+        status_period_s=0.2,
+        backoff_initial_s=0.05,
+        backoff_max_s=0.2,
+        **kw,
+    )
 
 
 class Listener:

@@ -5,7 +5,13 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from schemas.messages import ForceSample, IntentionEstimate, ObstacleReading, ObstacleState
+from schemas.messages import (
+    Behavior,
+    ForceSample,
+    IntentionEstimate,
+    ObstacleReading,
+    ObstacleState,
+)
 from schemas.topics import ESTIMATE, FORCE, MOTION_COMMAND, OBSTACLE
 from services.common.clock import now_ns
 from services.motion.service import NAME, MotionSettings, serve
@@ -14,22 +20,43 @@ from tests.helpers import running, wait_for
 
 def estimate(pub, behavior: str = "move", risk: float = -0.5) -> IntentionEstimate:
     return IntentionEstimate(
-        header=pub.header(), movement=0.5, arm=-0.5, risk=risk, movement_corrected=0.5,
-        arm_corrected=-0.5, risk_corrected=risk, behavior=behavior, raw_behavior=behavior,
-        stale=False, force_stamp_ns=None, step_length_stamp_ns=None, obstacle_stamp_ns=None,
+        header=pub.header(),
+        movement=0.5,
+        arm=-0.5,
+        risk=risk,
+        movement_corrected=0.5,
+        arm_corrected=-0.5,
+        risk_corrected=risk,
+        behavior=Behavior(behavior),
+        raw_behavior=Behavior(behavior),
+        stale=False,
+        force_stamp_ns=None,
+        step_length_stamp_ns=None,
+        obstacle_stamp_ns=None,
         oldest_input_age_s=0.0,
     )
 
 
 def force(pub, fx: float) -> ForceSample:
-    return ForceSample(header=pub.header(), fx_n=fx, fy_n=0.0, fz_n=0.0, mx_nm=0.0, my_nm=0.0,
-                       mz_nm=0.0, valid=True)
+    return ForceSample(
+        header=pub.header(),
+        fx_n=fx,
+        fy_n=0.0,
+        fz_n=0.0,
+        mx_nm=0.0,
+        my_nm=0.0,
+        mz_nm=0.0,
+        valid=True,
+    )
 
 
 def clear(pub, front_m: float | None = None, front_v: float = 0.0) -> ObstacleState:
     sensors = tuple(
-        ObstacleReading(position=p, distance_m=front_m if p == "front" else None,
-                        approach_velocity_mps=front_v if p == "front" else 0.0)
+        ObstacleReading(
+            position=p,
+            distance_m=front_m if p == "front" else None,
+            approach_velocity_mps=front_v if p == "front" else 0.0,
+        )
         for p in ("front", "back", "left", "right")
     )
     return ObstacleState(header=pub.header(), sensors=sensors)
@@ -39,12 +66,20 @@ class Operator:
     """Publishes estimate, force and obstacles like the upstream services would."""
 
     def __init__(self, bus) -> None:
-        self.est, self.force, self.obs = (bus.publisher(ESTIMATE), bus.publisher(FORCE),
-                                          bus.publisher(OBSTACLE))
+        self.est, self.force, self.obs = (
+            bus.publisher(ESTIMATE),
+            bus.publisher(FORCE),
+            bus.publisher(OBSTACLE),
+        )
         self.bus = bus
 
-    def send(self, behavior: str = "move", fx: float = 20.0, front_m: float | None = None,
-             front_v: float = 0.0) -> None:
+    def send(
+        self,
+        behavior: str = "move",
+        fx: float = 20.0,
+        front_m: float | None = None,
+        front_v: float = 0.0,
+    ) -> None:
         self.est.put(estimate(self.est, behavior))
         self.force.put(force(self.force, fx))
         self.obs.put(clear(self.obs, front_m, front_v))
@@ -82,12 +117,12 @@ def test_move_drives_at_fixed_rate_with_deadlines(make_bus, robot_id, zenoh_sett
     assert seqs == sorted(seqs)
 
 
-def test_stale_estimate_gives_zero_commands_with_emergency_flag(make_bus, robot_id,
-                                                                 zenoh_settings):
+def test_stale_estimate_gives_zero_commands_with_emergency_flag(make_bus, robot_id, zenoh_settings):
     listener = make_bus("listener")
     commands = listener.subscribe(MOTION_COMMAND)
     op = Operator(make_bus("operator"))
     with running(serve, settings(robot_id, zenoh_settings), make_bus(NAME)):
+
         def moving():
             op.send("move", 20.0)
             return any(r.msg.left_wheel_mps > 0.25 for r in commands.poll())
@@ -113,6 +148,7 @@ def test_ttc_stop_from_obstacle_state(make_bus, robot_id, zenoh_settings):
     commands = listener.subscribe(MOTION_COMMAND)
     op = Operator(make_bus("operator"))
     with running(serve, settings(robot_id, zenoh_settings), make_bus(NAME)):
+
         def moving():
             op.send("move", 20.0)
             return any(r.msg.left_wheel_mps > 0.25 for r in commands.poll())
@@ -133,20 +169,21 @@ def test_malformed_inputs_are_counted_and_dropped(make_bus, robot_id, zenoh_sett
     op = Operator(make_bus("operator"))
     service_bus = make_bus(NAME)
     with running(serve, settings(robot_id, zenoh_settings), service_bus):
+
         def moving():
             op.send("move", 20.0)
             return any(r.msg.left_wheel_mps > 0.25 for r in commands.poll())
 
         wait_for(moving, timeout_s=10.0, period_s=0.05)
-        for suffix in ("intention/estimate", "leader/force", "follower/obstacle",
-                       "follower/state"):
+        for suffix in ("intention/estimate", "leader/force", "follower/obstacle", "follower/state"):
             op.bus.put_raw(f"lfr/{robot_id}/{suffix}", b'{"header": 1}', "application/json")
             op.bus.put_raw(f"lfr/{robot_id}/{suffix}", b"\xff\x00", "application/json")
 
         def counted_and_still_moving():
             op.send("move", 20.0)
             got = commands.poll()
-            return (service_bus.counters()["invalid"] == 8 and got
-                    and got[-1].msg.left_wheel_mps > 0.25)
+            return (
+                service_bus.counters()["invalid"] == 8 and got and got[-1].msg.left_wheel_mps > 0.25
+            )
 
         wait_for(counted_and_still_moving, timeout_s=5.0, period_s=0.05)

@@ -19,7 +19,10 @@ from typing import Any
 import pytest
 from mcap.reader import make_reader
 
+from mcapkit.check import check
+from mcapkit.sink import SinkParams
 from schemas.messages import (
+    Behavior,
     ForceSample,
     Header,
     IntentionEstimate,
@@ -30,37 +33,66 @@ from schemas.messages import (
 )
 from schemas.topics import ESTIMATE, FORCE, MOTION_COMMAND, RANGES, STEP_LENGTH, Topic
 from services.common.bus import Bus, Publisher, RawSample
-from services.recorder.check import check
 from services.recorder.service import RecorderSettings
 from services.recorder.service import serve as record
-from services.recorder.sink import SinkParams
 from services.replay.service import ReplaySettings, play
 from tests.helpers import running, wait_for
 
-# The sim profile's rates [Hz] (issue 6).
+# The sim profile's rates [Hz].
 RATES_HZ: dict[Topic[Any], float] = {
-    FORCE: 1200.0, STEP_LENGTH: 30.0, RANGES: 30.0, MOTION_COMMAND: 50.0, ESTIMATE: 5.0
+    FORCE: 1200.0,
+    STEP_LENGTH: 30.0,
+    RANGES: 30.0,
+    MOTION_COMMAND: 50.0,
+    ESTIMATE: 5.0,
 }
 DURATION_S = float(os.environ.get("LFR_RECORD_TEST_S", "3"))
 
 
 def _message(topic: Topic[Any], header: Header) -> Message:
     if topic is FORCE:
-        return ForceSample(header=header, fx_n=1.0, fy_n=-2.0, fz_n=0.5, mx_nm=0.01, my_nm=0.0,
-                           mz_nm=-0.02, valid=True)
+        return ForceSample(
+            header=header,
+            fx_n=1.0,
+            fy_n=-2.0,
+            fz_n=0.5,
+            mx_nm=0.01,
+            my_nm=0.0,
+            mz_nm=-0.02,
+            valid=True,
+        )
     if topic is STEP_LENGTH:
         return StepLength(header=header, step_length_mm=412.5, markers_found=2, valid=True)
     if topic is RANGES:
         return RangeReadings(header=header, sensors=())
     if topic is MOTION_COMMAND:
-        return MotionCommand(header=header, left_wheel_mps=0.2, right_wheel_mps=0.2, lift_mps=0.0,
-                             arm_mps=0.0, outrigger="hold", behavior="move",
-                             deadline_ns=header.stamp_ns + 200_000_000, estimate_seq=None)
-    return IntentionEstimate(header=header, movement=0.5, arm=0.0, risk=0.1,
-                             movement_corrected=0.5, arm_corrected=0.0, risk_corrected=0.1,
-                             behavior="move", raw_behavior="move", stale=False,
-                             force_stamp_ns=None, step_length_stamp_ns=None,
-                             obstacle_stamp_ns=None, oldest_input_age_s=None)
+        return MotionCommand(
+            header=header,
+            left_wheel_mps=0.2,
+            right_wheel_mps=0.2,
+            lift_mps=0.0,
+            arm_mps=0.0,
+            outrigger="hold",
+            behavior=Behavior.MOVE,
+            deadline_ns=header.stamp_ns + 200_000_000,
+            estimate_seq=None,
+        )
+    return IntentionEstimate(
+        header=header,
+        movement=0.5,
+        arm=0.0,
+        risk=0.1,
+        movement_corrected=0.5,
+        arm_corrected=0.0,
+        risk_corrected=0.1,
+        behavior=Behavior.MOVE,
+        raw_behavior=Behavior.MOVE,
+        stale=False,
+        force_stamp_ns=None,
+        step_length_stamp_ns=None,
+        obstacle_stamp_ns=None,
+        oldest_input_age_s=None,
+    )
 
 
 def _publish_at_sim_rates(bus: Bus, duration_s: float, stop: threading.Event | None = None):
@@ -106,8 +138,12 @@ def test_record_sim_rates_with_zero_loss_then_replay_into_a_second_prefix(
     make_bus, robot_id, zenoh_settings, tmp_path: Path
 ) -> None:
     directory = tmp_path / "rec"
-    settings = RecorderSettings(robot_id=robot_id, zenoh=zenoh_settings, profile="sim",
-                                sink=SinkParams(directory=directory, label="test"))
+    settings = RecorderSettings(
+        robot_id=robot_id,
+        zenoh=zenoh_settings,
+        profile="sim",
+        sink=SinkParams(directory=directory, label="test"),
+    )
     with running(record, settings, make_bus("recorder")):
         sim = make_bus("sim")
         _wait_until_recording(sim, directory)
@@ -118,8 +154,10 @@ def test_record_sim_rates_with_zero_loss_then_replay_into_a_second_prefix(
     report = check(path)
     assert report.complete
     recorded = _sequences(path)
-    print(f"clean stop after {DURATION_S} s: sent {sum(sent.values())}, recorded "
-          f"{report.message_count} (incl. probes)")
+    print(
+        f"clean stop after {DURATION_S} s: sent {sum(sent.values())}, recorded "
+        f"{report.message_count} (incl. probes)"
+    )
     for key, count in sent.items():
         got = recorded[key]
         if key == probes:  # the estimate publisher also sent the probes first
@@ -142,8 +180,9 @@ def test_record_sim_rates_with_zero_loss_then_replay_into_a_second_prefix(
     typed = Bus(listener.session, second, "listener").subscribe(STEP_LENGTH, capacity=1_000_000)
     replayer = make_bus("replay")
     time.sleep(0.5)  # discovery of the listener's subscriptions
-    replay = ReplaySettings(robot_id=robot_id, zenoh=zenoh_settings, file=path, rate=4.0,
-                            target_robot_id=second)
+    replay = ReplaySettings(
+        robot_id=robot_id, zenoh=zenoh_settings, file=path, rate=4.0, target_robot_id=second
+    )
     total = sum(len(v) for v in recorded.values())
     assert play(replay, replayer, threading.Event()) == total
     heard: list[RawSample] = []
@@ -158,7 +197,8 @@ def test_record_sim_rates_with_zero_loss_then_replay_into_a_second_prefix(
     assert len(heard) == total
     assert {s.key for s in heard} == {k.replace(robot_id, second) for k in recorded}
     assert {s.encoding for s in heard if s.key.endswith("leader/force")} == {
-        "application/json;ForceSample"}
+        "application/json;ForceSample"
+    }
     steps = typed.poll()
     assert len(steps) == len(recorded[STEP_LENGTH.key(robot_id)]) and typed.invalid == 0
     assert json.loads(heard[0].payload)["header"]["source"] == "sim"
@@ -168,10 +208,14 @@ def test_a_sigkilled_recorder_loses_at_most_about_one_second(
     make_bus, robot_id, hub_endpoint, tmp_path: Path
 ) -> None:
     directory = tmp_path / "rec"
-    env = {**os.environ, "LFR_CONFIG_DIR": str(tmp_path / "no-config"),
-           "RECORDER_ROBOT_ID": robot_id,
-           "RECORDER_ZENOH__CONNECT": json.dumps([hub_endpoint]),
-           "RECORDER_SINK__DIRECTORY": str(directory), "RECORDER_LOG_LEVEL": "WARNING"}
+    env = {
+        **os.environ,
+        "LFR_CONFIG_DIR": str(tmp_path / "no-config"),
+        "RECORDER_ROBOT_ID": robot_id,
+        "RECORDER_ZENOH__CONNECT": json.dumps([hub_endpoint]),
+        "RECORDER_SINK__DIRECTORY": str(directory),
+        "RECORDER_LOG_LEVEL": "WARNING",
+    }
     child = subprocess.Popen([sys.executable, "-m", "services.recorder"], env=env)
     try:
         sim = make_bus("sim")
@@ -189,8 +233,10 @@ def test_a_sigkilled_recorder_loses_at_most_about_one_second(
     force = next(c for c in report.channels if c.topic == FORCE.key(robot_id))
     sent_force = sent[FORCE.key(robot_id)]
     lost_s = (sent_force - force.message_count) / RATES_HZ[FORCE]
-    print(f"SIGKILL after {DURATION_S} s: {sent_force - force.message_count} of {sent_force} "
-          f"force samples lost = {lost_s:.3f} s")
+    print(
+        f"SIGKILL after {DURATION_S} s: {sent_force - force.message_count} of {sent_force} "
+        f"force samples lost = {lost_s:.3f} s"
+    )
     assert 0 <= lost_s <= 1.2, lost_s
     assert force.message_count > 0
 
@@ -200,8 +246,9 @@ def test_the_closing_tally_adds_up_when_stopped_mid_stream(
 ) -> None:
     """Stopped while messages still arrive: everything it counted as received is in the file."""
     directory = tmp_path / "rec"
-    settings = RecorderSettings(robot_id=robot_id, zenoh=zenoh_settings,
-                                sink=SinkParams(directory=directory, label="tally"))  # fmt: skip
+    settings = RecorderSettings(
+        robot_id=robot_id, zenoh=zenoh_settings, sink=SinkParams(directory=directory, label="tally")
+    )
     stop_publishing = threading.Event()
     sim = make_bus("sim")
     with caplog.at_level("INFO", logger="recorder"):
@@ -215,8 +262,9 @@ def test_the_closing_tally_adds_up_when_stopped_mid_stream(
         stop_publishing.set()  # only after the recorder stopped: it stops mid-stream
         publisher.join(5)
     [path] = list(directory.glob("*.mcap"))
-    tally = re.search(r"recorded (\d+) messages in \d+ files \(received (\d+), dropped (\d+)",
-                      caplog.text)  # fmt: skip
+    tally = re.search(
+        r"recorded (\d+) messages in \d+ files \(received (\d+), dropped (\d+)", caplog.text
+    )
     assert tally is not None, caplog.text
     recorded, received, dropped = (int(g) for g in tally.groups())
     assert dropped == 0

@@ -37,7 +37,7 @@ from bench.soak import KEYS, child_env, free_tcp_port, start
 from schemas.topics import TOPICS
 from services.common.bus import Bus
 from services.common.settings import ZenohSettings
-from services.common.sim_cmd import stop_all
+from tools.sim import stop_all
 
 STARVED_S = float(os.environ.get("LFR_STARVED_S", "20"))
 STARTUP_TIMEOUT_S = 90.0  # imports alone take tens of seconds on a loaded 2-CPU host
@@ -66,8 +66,9 @@ def _busy() -> None:
 def cpu_hog(workers: int, seconds: float) -> Iterator[str]:
     """``workers`` busy CPU workers for at most ``seconds``; yields what runs them."""
     if shutil.which("stress-ng"):
-        hog = subprocess.Popen(["stress-ng", "--cpu", str(workers), "--timeout", f"{seconds:.0f}s",
-                                "--quiet"])  # fmt: skip
+        hog = subprocess.Popen(
+            ["stress-ng", "--cpu", str(workers), "--timeout", f"{seconds:.0f}s", "--quiet"]
+        )
         try:
             yield f"stress-ng --cpu {workers}"
         finally:
@@ -129,14 +130,15 @@ def _run(tmp_path: Path, robot_id: str) -> tuple[str, float, Path, Path]:
     logs.mkdir()
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     ports = {"leptrino": free_tcp_port(), "control": free_tcp_port(), "follower": free_tcp_port()}
-    env = child_env(endpoint, robot_id, ports) | {"LFR_LOG_LEVEL": "INFO"}
+    env = child_env(endpoint, robot_id) | {"LFR_LOG_LEVEL": "INFO"}
     hub = Bus.open(ZenohSettings(mode="peer", connect=(), listen=(endpoint,)), robot_id, "hub")
     with ExitStack() as files:
         recorder_log = files.enter_context((logs / "recorder.log").open("wb"))
         recorder = subprocess.Popen(
-            [sys.executable, "-m", "services.recorder"], stderr=recorder_log,
+            [sys.executable, "-m", "services.recorder"],
+            stderr=recorder_log,
             env=env | {"RECORDER_SINK__DIRECTORY": str(rec), "RECORDER_SINK__LABEL": "starved"},
-        )  # fmt: skip
+        )
         children: dict[str, subprocess.Popen[bytes]] = {}
         try:
             time.sleep(1.0)  # the recorder subscribes before the first publisher starts
@@ -169,8 +171,10 @@ def test_the_recorder_misses_nothing_on_no_drop_keys_with_the_cpus_oversubscribe
     n_recorded, n_received, n_dropped = (int(g) for g in tally.groups())
 
     print(f"\n{STARVED_S:g} s under {hog} (load average {load:.1f} at the end), then stopped")
-    print(f"{'key':<24}{'QoS':>6}{'sent':>8}{'recorded':>10}{'first':>7}{'missing':>9}"
-          f"{'share':>8}{'longest put':>13}")  # fmt: skip
+    print(
+        f"{'key':<24}{'QoS':>6}{'sent':>8}{'recorded':>10}{'first':>7}{'missing':>9}"
+        f"{'share':>8}{'longest put':>13}"
+    )
     failures = []
     for topic in TOPICS:
         key = topic.key(robot_id)
@@ -183,9 +187,11 @@ def test_the_recorder_misses_nothing_on_no_drop_keys_with_the_cpus_oversubscribe
         missing = len(expected - set(seqs))
         share = missing / max(1, len(expected))
         block = topic.qos.block
-        print(f"{topic.suffix:<24}{'BLOCK' if block else 'DROP':>6}{account.count:>8}"
-              f"{len(seqs):>10}{first:>7}{missing:>9}{share:>8.2%}"
-              f"{account.longest_put_ms:>10.1f} ms")  # fmt: skip
+        print(
+            f"{topic.suffix:<24}{'BLOCK' if block else 'DROP':>6}{account.count:>8}"
+            f"{len(seqs):>10}{first:>7}{missing:>9}{share:>8.2%}"
+            f"{account.longest_put_ms:>10.1f} ms"
+        )
         if block and (not seqs or missing or len(seqs) != len(set(seqs))):
             failures.append(f"{topic.suffix}: {missing} of {len(expected)} missing")
     print(f"recorder: received {n_received}, recorded {n_recorded}, inbox dropped {n_dropped}")

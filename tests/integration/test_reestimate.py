@@ -1,4 +1,4 @@
-"""The same estimate from a recording and from the live service (issue 6).
+"""The same estimate from a recording and from the live service.
 
 On loopback zenoh: an operator publishes the three inputs, the live intention service
 estimates at 50 Hz, the recorder service writes everything to MCAP, and a watcher keeps what
@@ -17,18 +17,18 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
+from mcapkit.sink import SinkParams
 from schemas.messages import IntentionEstimate, MisoperationEpisode
 from schemas.topics import ESTIMATE, MISOPERATION
-from services.intention.cli import main as lfr
-from services.intention.mcap_source import RecordingSampler, Sampling, reestimate
 from services.intention.params import EstimatorParams
 from services.intention.service import IntentionSettings
 from services.intention.service import serve as intention
 from services.recorder.service import RecorderSettings
 from services.recorder.service import serve as record
-from services.recorder.sink import SinkParams
 from tests.helpers import running, wait_for
 from tests.integration.test_intention_service import Operator
+from tools.estimate.cli import main as lfr
+from tools.estimate.sampling import RecordingSampler, Sampling, reestimate
 
 PARAMS = EstimatorParams(history_length=10)
 MAX_AGE_S = 0.3
@@ -43,6 +43,7 @@ def _run_session(op: Operator, estimates, bus, seen: list[IntentionEstimate]) ->
             seen.extend(r.msg for r in estimates.poll())
             time.sleep(0.005)
             return any(map(until, seen[-20:]))
+
         wait_for(tick, timeout_s)
 
     def hold(fx: float, fz: float, step_mm: float | None, seconds: float) -> None:
@@ -64,19 +65,29 @@ def _run_session(op: Operator, estimates, bus, seen: list[IntentionEstimate]) ->
     hold(8.0, 0.0, 450.0, 0.5)
 
 
-def test_offline_reestimate_equals_the_live_service(make_bus, robot_id, zenoh_settings,
-                                                    tmp_path: Path) -> None:
+def test_offline_reestimate_equals_the_live_service(
+    make_bus, robot_id, zenoh_settings, tmp_path: Path
+) -> None:
     watcher, operator_bus = make_bus("watcher"), make_bus("operator")
     live_estimates, live_episodes = watcher.subscribe(ESTIMATE), watcher.subscribe(MISOPERATION)
     op = Operator(operator_bus)
-    recorder = RecorderSettings(robot_id=robot_id, zenoh=zenoh_settings,
-                                sink=SinkParams(directory=tmp_path / "rec", label="eq"))
-    service = IntentionSettings(robot_id=robot_id, zenoh=zenoh_settings, rate_hz=50.0,
-                                max_input_age_s=MAX_AGE_S, estimator=PARAMS)
+    recorder = RecorderSettings(
+        robot_id=robot_id,
+        zenoh=zenoh_settings,
+        sink=SinkParams(directory=tmp_path / "rec", label="eq"),
+    )
+    service = IntentionSettings(
+        robot_id=robot_id,
+        zenoh=zenoh_settings,
+        rate_hz=50.0,
+        max_input_age_s=MAX_AGE_S,
+        estimator=PARAMS,
+    )
     published: list[IntentionEstimate] = []
     with running(record, recorder, make_bus("recorder")):
         service_bus = make_bus("intention")
         with running(intention, service, service_bus):
+
             def some_published() -> bool:
                 published.extend(r.msg for r in live_estimates.poll())
                 return len(published) > 10
@@ -100,49 +111,86 @@ def test_offline_reestimate_equals_the_live_service(make_bus, robot_id, zenoh_se
     assert any(m.stale and "old" in m.stale_reason for m in published)
     assert any(m.stale and "markers" in m.stale_reason for m in published)
     assert any(not m.stale and m.behavior != m.raw_behavior for m in published)
-    assert any(e.raw_behavior == "move" and e.kept_behavior == "operate_arm"
-               for e in episodes_live)
+    assert any(e.raw_behavior == "move" and e.kept_behavior == "operate_arm" for e in episodes_live)
     # With validate_all every payload is checked: the same invalid count as the live inboxes.
     assert sampler.stats.channels["force"].invalid == 3
-    assert sum(c.invalid for c in sampler.stats.channels.values()) == (
-        service_bus.counters()["invalid"])
+    assert (
+        sum(c.invalid for c in sampler.stats.channels.values())
+        == (service_bus.counters()["invalid"])
+    )
     assert sampler.stats.unaligned == 0
 
     # Every live estimate the recording holds is re-estimated identically.
     recorded = [m for m in published if m.header.stamp_ns in by_stamp]
     assert len(recorded) >= len(published) - 12  # at most the ones before the recorder heard
-    assert all(not m.stale or "none received" in m.stale_reason
-               for m in published if m.header.stamp_ns not in by_stamp)
+    assert all(
+        not m.stale or "none received" in m.stale_reason
+        for m in published
+        if m.header.stamp_ns not in by_stamp
+    )
     assert len(offline) == len(recorded)
     for live in recorded:
         mine = by_stamp[live.header.stamp_ns].result
         assert (mine.behavior, mine.raw_behavior, mine.stale) == (
-            live.behavior, live.raw_behavior, live.stale)
-        for name in ("movement", "arm", "risk", "movement_corrected", "arm_corrected",
-                     "risk_corrected"):
+            live.behavior,
+            live.raw_behavior,
+            live.stale,
+        )
+        for name in (
+            "movement",
+            "arm",
+            "risk",
+            "movement_corrected",
+            "arm_corrected",
+            "risk_corrected",
+        ):
             value, expected = getattr(mine, name), getattr(live, name)
             if expected is None:
                 assert math.isnan(value), name
             else:
                 assert abs(value - expected) <= 1e-12, (name, value, expected)
-    mine_episodes = [(e.result.episode.start_ns, e.result.episode.end_ns, e.result.episode.samples,
-                      e.result.episode.raw_behavior, e.result.episode.kept_behavior)
-                     for e in offline if e.result.episode is not None]
+    mine_episodes = [
+        (
+            e.result.episode.start_ns,
+            e.result.episode.end_ns,
+            e.result.episode.samples,
+            e.result.episode.raw_behavior,
+            e.result.episode.kept_behavior,
+        )
+        for e in offline
+        if e.result.episode is not None
+    ]
     first_ns = offline[0].sample.now_ns
     assert mine_episodes == [
         (e.start_stamp_ns, e.end_stamp_ns, e.samples, e.raw_behavior, e.kept_behavior)
-        for e in episodes_live if e.start_stamp_ns >= first_ns
+        for e in episodes_live
+        if e.start_stamp_ns >= first_ns
     ]
 
     # The CLI path writes the same estimates into an MCAP file.
     (tmp_path / "est.yaml").write_text("history_length: 10\n")
     out = tmp_path / "again.mcap"
-    assert lfr(["estimate", str(path), "--output", str(out), "--config",
-                str(tmp_path / "est.yaml"), "--max-input-age-s", str(MAX_AGE_S)]) == 0
+    assert (
+        lfr(
+            [
+                "estimate",
+                str(path),
+                "--output",
+                str(out),
+                "--config",
+                str(tmp_path / "est.yaml"),
+                "--max-input-age-s",
+                str(MAX_AGE_S),
+            ]
+        )
+        == 0
+    )
     with out.open("rb") as stream:
-        again = [IntentionEstimate.model_validate_json(m.data)
-                 for _s, c, m in make_reader(stream).iter_messages() if c.topic.endswith(
-                     "intention/estimate")]
+        again = [
+            IntentionEstimate.model_validate_json(m.data)
+            for _s, c, m in make_reader(stream).iter_messages()
+            if c.topic.endswith("intention/estimate")
+        ]
     assert [(m.header.stamp_ns, m.behavior, m.movement_corrected) for m in again] == [
         (m.header.stamp_ns, m.behavior, m.movement_corrected) for m in recorded
     ]

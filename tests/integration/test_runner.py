@@ -56,20 +56,21 @@ def test_sigterm_stops_cleanly_and_liveliness_follows_the_process(make_bus, hub_
         (gone if str(sample.kind) == "SampleKind.DELETE" else alive).append(str(sample.key_expr))
 
     sub = bus.session.liveliness().declare_subscriber(key, on_token)
-    proc = subprocess.Popen(
+    # The with block closes the child's pipes and reaps it, whatever the test does.
+    with subprocess.Popen(
         [sys.executable, "-m", "services.intention"],
         env=_env(hub_endpoint, robot_id),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-    )
-    try:
-        wait_for(lambda: alive, timeout_s=30)
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=30) == 0
-        wait_for(lambda: gone, timeout_s=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        sub.undeclare()
+    ) as proc:
+        try:
+            wait_for(lambda: alive, timeout_s=30)
+            proc.send_signal(signal.SIGTERM)
+            assert proc.wait(timeout=30) == 0
+            wait_for(lambda: gone, timeout_s=10)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            sub.undeclare()
     assert alive == [key]

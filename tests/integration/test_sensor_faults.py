@@ -48,9 +48,9 @@ from services.intention import service as intention
 from services.intention.inputs import FreezeWatch, gather
 from services.intention.params import EstimatorParams
 from services.leader_sensor import service as leader_sensor
-from services.leader_sensor.sim_device import SimServer
-from services.leader_sensor.sim_sensor import SimSensor
 from services.scenario import load_scenario
+from services.sim_leptrino.sensor import SimSensor
+from services.sim_leptrino.service import SimServer
 from services.vision import service as vision
 from services.vision.frames import FrameSource
 from services.vision.sim_camera import SimCameraParams, render_frame
@@ -63,12 +63,22 @@ RATE_HZ = 20.0
 SCENARIO = {
     "name": "push",
     "segments": [
-        {"label": "rest", "duration_s": 0.4, "intention": "stop",
-         "force_n": [0.0, 0.0, 0.0], "step_length_mm": 450.0},
-        {"label": "push", "duration_s": 600.0, "intention": "move",
-         "force_n": [12.0, 0.0, 0.0], "step_length_mm": 450.0},
+        {
+            "label": "rest",
+            "duration_s": 0.4,
+            "intention": "stop",
+            "force_n": [0.0, 0.0, 0.0],
+            "step_length_mm": 450.0,
+        },
+        {
+            "label": "push",
+            "duration_s": 600.0,
+            "intention": "move",
+            "force_n": [12.0, 0.0, 0.0],
+            "step_length_mm": 450.0,
+        },
     ],
-}  # fmt: skip
+}
 
 
 class Camera(FrameSource):
@@ -78,8 +88,10 @@ class Camera(FrameSource):
 
     def __init__(self) -> None:
         params = SimCameraParams()
-        self._frames = {"markers": render_frame(450.0, 0.0, params),
-                        "blank": np.full_like(render_frame(450.0, 0.0, params), 90)}  # fmt: skip
+        self._frames = {
+            "markers": render_frame(450.0, 0.0, params),
+            "blank": np.full_like(render_frame(450.0, 0.0, params), 90),
+        }
         self._next_s = time.monotonic()
 
     def read(self) -> np.ndarray | None:
@@ -107,8 +119,9 @@ def sim(tmp_path: Path) -> Iterator[SimServer]:
 class Leader:
     """The three services running, and everything the test heard."""
 
-    def __init__(self, make_bus: Callable[[str], Any], robot_id: str, zenoh: Any,
-                 sim: SimServer) -> None:  # fmt: skip
+    def __init__(
+        self, make_bus: Callable[[str], Any], robot_id: str, zenoh: Any, sim: SimServer
+    ) -> None:
         watcher = make_bus("watcher")
         self.estimates = watcher.subscribe(ESTIMATE, capacity=100_000)
         self.forces = watcher.subscribe(FORCE, capacity=100_000)
@@ -116,14 +129,24 @@ class Leader:
         self.force_seen: list[ForceSample] = []
         self.obstacle = make_bus("gateway").publisher(OBSTACLE)
         self.settings = (
-            leader_sensor.LeaderSensorSettings(robot_id=robot_id, zenoh=zenoh, port=sim.url,
-                                               backoff_initial_s=0.05, backoff_max_s=0.2),
-            vision.VisionSettings(robot_id=robot_id, zenoh=zenoh, source="0",
-                                  lost_after_reads=1000),
-            intention.IntentionSettings(robot_id=robot_id, zenoh=zenoh, rate_hz=RATE_HZ,
-                                        max_input_age_s=MAX_AGE_S,
-                                        estimator=EstimatorParams(use_history=False)),
-        )  # fmt: skip
+            leader_sensor.LeaderSensorSettings(
+                robot_id=robot_id,
+                zenoh=zenoh,
+                port=sim.url,
+                backoff_initial_s=0.05,
+                backoff_max_s=0.2,
+            ),
+            vision.VisionSettings(
+                robot_id=robot_id, zenoh=zenoh, source="0", lost_after_reads=1000
+            ),
+            intention.IntentionSettings(
+                robot_id=robot_id,
+                zenoh=zenoh,
+                rate_hz=RATE_HZ,
+                max_input_age_s=MAX_AGE_S,
+                estimator=EstimatorParams(use_history=False),
+            ),
+        )
         self.buses = (make_bus("leader_sensor"), make_bus("vision"), make_bus("intention"))
 
     def pump(self) -> list[IntentionEstimate]:
@@ -133,8 +156,9 @@ class Leader:
         self.force_seen += [r.msg for r in self.forces.poll()]
         return self.seen
 
-    def wait(self, pred: Callable[[IntentionEstimate], bool], timeout_s: float = 5.0
-             ) -> IntentionEstimate:  # fmt: skip
+    def wait(
+        self, pred: Callable[[IntentionEstimate], bool], timeout_s: float = 5.0
+    ) -> IntentionEstimate:
         start = len(self.seen)
 
         def found() -> IntentionEstimate | None:
@@ -175,9 +199,11 @@ def leader(make_bus, robot_id, zenoh_settings, sim, monkeypatch) -> Iterator[Lea
     monkeypatch.setattr(vision, "open_source", lambda spec, params: Camera())
     rig = Leader(make_bus, robot_id, zenoh_settings, sim)
     serves = (leader_sensor.serve, vision.serve, intention.serve)
-    with running(serves[0], rig.settings[0], rig.buses[0]), \
-            running(serves[1], rig.settings[1], rig.buses[1]), \
-            running(serves[2], rig.settings[2], rig.buses[2]):  # fmt: skip
+    with (
+        running(serves[0], rig.settings[0], rig.buses[0]),
+        running(serves[1], rig.settings[1], rig.buses[1]),
+        running(serves[2], rig.settings[2], rig.buses[2]),
+    ):
         rig.wait(moving, timeout_s=10)
         yield rig
     assert_never_from_stale_inputs(rig.seen)
@@ -240,9 +266,17 @@ def test_camera_stopping_goes_stale_by_age(leader: Leader) -> None:
 
 
 def _force(stamp_ns: int, fx: float, over: bool = False) -> ForceSample:
-    return ForceSample(header=Header(stamp_ns=stamp_ns, seq=0, source="t"), fx_n=fx, fy_n=0.0,
-                       fz_n=0.0, mx_nm=0.0, my_nm=0.0, mz_nm=0.0, valid=True,
-                       status=SensorStatus(over_rated_load=over))  # fmt: skip
+    return ForceSample(
+        header=Header(stamp_ns=stamp_ns, seq=0, source="t"),
+        fx_n=fx,
+        fy_n=0.0,
+        fz_n=0.0,
+        mx_nm=0.0,
+        my_nm=0.0,
+        mz_nm=0.0,
+        valid=True,
+        status=SensorStatus(over_rated_load=over),
+    )
 
 
 def test_freeze_watch_measures_identical_runs_and_gather_stops_past_the_limit() -> None:
@@ -253,8 +287,12 @@ def test_freeze_watch_measures_identical_runs_and_gather_stops_past_the_limit() 
     assert watch.unchanged_s(latest) == pytest.approx(0.4)
     moved = _force(500_000_000, 12.05)
     assert watch.update(moved).unchanged_s(moved) == 0.0
-    step = StepLength(header=Header(stamp_ns=400_000_000, seq=0, source="t"),
-                      step_length_mm=450.0, markers_found=2, valid=True)  # fmt: skip
+    step = StepLength(
+        header=Header(stamp_ns=400_000_000, seq=0, source="t"),
+        step_length_mm=450.0,
+        markers_found=2,
+        valid=True,
+    )
     obstacle = ObstacleState(header=Header(stamp_ns=400_000_000, seq=0, source="t"), sensors=())
     now = 400_000_000
     kept = gather(latest, step, obstacle, now, 0.5, unchanged_s=0.4, frozen_after_s=None)
@@ -265,8 +303,12 @@ def test_freeze_watch_measures_identical_runs_and_gather_stops_past_the_limit() 
 
 def test_gather_stops_on_over_load_and_on_future_stamps() -> None:
     now = 10_000_000_000
-    step = StepLength(header=Header(stamp_ns=now, seq=0, source="t"), step_length_mm=450.0,
-                      markers_found=2, valid=True)  # fmt: skip
+    step = StepLength(
+        header=Header(stamp_ns=now, seq=0, source="t"),
+        step_length_mm=450.0,
+        markers_found=2,
+        valid=True,
+    )
     obstacle = ObstacleState(header=Header(stamp_ns=now, seq=0, source="t"), sensors=())
     assert gather(_force(now, 12.0), step, obstacle, now, 0.5).inputs is not None
     over = gather(_force(now, 12.0, over=True), step, obstacle, now, 0.5)
@@ -277,6 +319,5 @@ def test_gather_stops_on_over_load_and_on_future_stamps() -> None:
     assert slightly.inputs is not None  # clock offsets within the 50 ms tolerance pass
     beyond = gather(_force(now + 100_000_000, 12.0), step, obstacle, now, 0.5)
     assert beyond.inputs is None and "future" in beyond.stale_reason
-    wider = gather(_force(now + 100_000_000, 12.0), step, obstacle, now, 0.5,
-                   clock_tolerance_s=0.2)  # fmt: skip
+    wider = gather(_force(now + 100_000_000, 12.0), step, obstacle, now, 0.5, clock_tolerance_s=0.2)
     assert wider.inputs is not None

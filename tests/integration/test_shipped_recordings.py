@@ -13,8 +13,8 @@ from typing import Any
 import pytest
 from mcap.reader import make_reader
 
-from services.cli import main as lfr
-from services.recorder.cli import recording_info
+from tools.cli import main as lfr
+from tools.recordings import recording_info
 
 RECORDINGS = Path(__file__).resolve().parents[2] / "recordings"
 NAMES = ("scenario1_foot_slip", "scenario2_legs_closed", "scenario3_obstacle")
@@ -101,8 +101,9 @@ def test_scenario1_arm_work_is_held_through_the_foot_slip() -> None:
 
 
 def test_scenario2_closed_legs_never_turn_into_arm_operation() -> None:
-    estimates = [e for e in messages("scenario2_legs_closed", "intention/estimate")
-                 if not e["stale"]]  # fmt: skip
+    estimates = [
+        e for e in messages("scenario2_legs_closed", "intention/estimate") if not e["stale"]
+    ]
     closed = [e for e in estimates if e["raw_behavior"] == "operate_arm"]
     assert 4 <= len(closed) <= 6
     assert "operate_arm" not in {e["behavior"] for e in estimates}

@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 import yaml
 
-from schemas.messages import ForceSample, IntentionEstimate
+from schemas.messages import Behavior, ForceSample, IntentionEstimate
 from schemas.topics import ESTIMATE, FORCE, SIM_TRUTH
 from services.gateway.service import GatewaySettings
 from services.gateway.service import serve as gateway_serve
@@ -34,9 +34,16 @@ STEP_S = 0.01
 @pytest.fixture
 def open_world(tmp_path: Path) -> Path:
     scenario = {
-        "name": "open", "segments": [{"label": "stop", "duration_s": 60.0,
-                                      "intention": "stop", "force_n": [0, 0, 0],
-                                      "step_length_mm": 100.0}],
+        "name": "open",
+        "segments": [
+            {
+                "label": "stop",
+                "duration_s": 60.0,
+                "intention": "stop",
+                "force_n": [0, 0, 0],
+                "step_length_mm": 100.0,
+            }
+        ],
         "world": {"walls": [{"x0_m": 50, "y0_m": -50, "x1_m": 50, "y1_m": 50}]},
     }
     path = tmp_path / "open.yaml"
@@ -49,13 +56,36 @@ class Operator:
         self.est, self.force = bus.publisher(ESTIMATE), bus.publisher(FORCE)
 
     def send(self, behavior: str = "move", fx: float = 20.0) -> None:
-        self.est.put(IntentionEstimate(
-            header=self.est.header(), movement=0.5, arm=-0.5, risk=-0.5,
-            movement_corrected=0.5, arm_corrected=-0.5, risk_corrected=-0.5,
-            behavior=behavior, raw_behavior=behavior, stale=False, force_stamp_ns=None,
-            step_length_stamp_ns=None, obstacle_stamp_ns=None, oldest_input_age_s=0.0))
-        self.force.put(ForceSample(header=self.force.header(), fx_n=fx, fy_n=0.0, fz_n=0.0,
-                                   mx_nm=0.0, my_nm=0.0, mz_nm=0.0, valid=True))
+        self.est.put(
+            IntentionEstimate(
+                header=self.est.header(),
+                movement=0.5,
+                arm=-0.5,
+                risk=-0.5,
+                movement_corrected=0.5,
+                arm_corrected=-0.5,
+                risk_corrected=-0.5,
+                behavior=Behavior(behavior),
+                raw_behavior=Behavior(behavior),
+                stale=False,
+                force_stamp_ns=None,
+                step_length_stamp_ns=None,
+                obstacle_stamp_ns=None,
+                oldest_input_age_s=0.0,
+            )
+        )
+        self.force.put(
+            ForceSample(
+                header=self.force.header(),
+                fx_n=fx,
+                fy_n=0.0,
+                fz_n=0.0,
+                mx_nm=0.0,
+                my_nm=0.0,
+                mz_nm=0.0,
+                valid=True,
+            )
+        )
 
 
 def collect(inbox, seconds: float, op: Operator | None = None) -> list[Any]:
@@ -70,8 +100,11 @@ def collect(inbox, seconds: float, op: Operator | None = None) -> list[Any]:
 
 
 def assert_stopped_after_watchdog(truths: list[Any]) -> None:
-    late = [t for t in truths
-            if t.last_command_age_s is not None and t.last_command_age_s >= WATCHDOG_S + STEP_S]
+    late = [
+        t
+        for t in truths
+        if t.last_command_age_s is not None and t.last_command_age_s >= WATCHDOG_S + STEP_S
+    ]
     assert late, "the command stream never went quiet"
     for t in late:
         assert t.left_wheel_mps == 0.0 and t.right_wheel_mps == 0.0, t.last_command_age_s
@@ -80,10 +113,12 @@ def assert_stopped_after_watchdog(truths: list[Any]) -> None:
 @contextlib.contextmanager
 def chain(make_bus, robot_id, zenoh_settings, scenario: Path):
     port = free_tcp_port()
-    sim_s = SimFollowerSettings(robot_id=robot_id, zenoh=zenoh_settings, port=port,
-                                scenario=str(scenario), truth_hz=100.0)
-    gw_s = GatewaySettings(robot_id=robot_id, zenoh=zenoh_settings,
-                           port_url=f"socket://127.0.0.1:{port}")
+    sim_s = SimFollowerSettings(
+        robot_id=robot_id, zenoh=zenoh_settings, port=port, scenario=str(scenario), truth_hz=100.0
+    )
+    gw_s = GatewaySettings(
+        robot_id=robot_id, zenoh=zenoh_settings, port_url=f"socket://127.0.0.1:{port}"
+    )
     mo_s = MotionSettings(robot_id=robot_id, zenoh=zenoh_settings)
     stack = contextlib.ExitStack()
     with stack:
@@ -126,8 +161,11 @@ def test_stale_estimates_stop_the_wheels(make_bus, robot_id, zenoh_settings, ope
     with chain(make_bus, robot_id, zenoh_settings, open_world):
         drive_until_moving(op, truth)
         last_estimate_s = time.monotonic()
-        wait_for(lambda: (t := truth.latest()) is not None and t.msg.left_wheel_mps == 0.0,
-                 timeout_s=2.0, period_s=0.005)
+        wait_for(
+            lambda: (t := truth.latest()) is not None and t.msg.left_wheel_mps == 0.0,
+            timeout_s=2.0,
+            period_s=0.005,
+        )
         stopped_after_s = time.monotonic() - last_estimate_s
         still = collect(truth, 0.3)
     # estimate_max_age_s 0.5 s, then the emergency flag hard-stops the follower.
@@ -137,8 +175,7 @@ def test_stale_estimates_stop_the_wheels(make_bus, robot_id, zenoh_settings, ope
 
 
 @pytest.mark.parametrize("victim", ["motion", "gateway"])
-def test_killing_a_service_stops_the_wheels(make_bus, robot_id, zenoh_settings, open_world,
-                                            victim):
+def test_killing_a_service_stops_the_wheels(make_bus, robot_id, zenoh_settings, open_world, victim):
     truth = make_bus("listener").subscribe(SIM_TRUTH)
     op = Operator(make_bus("operator"))
     with chain(make_bus, robot_id, zenoh_settings, open_world) as stops:

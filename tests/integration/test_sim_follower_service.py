@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +32,16 @@ STEP_S = 0.01  # 100 Hz world step: the watchdog is checked once per step
 def open_world(tmp_path: Path) -> Path:
     """A scenario whose world is empty apart from far walls (nothing in sensor range)."""
     scenario = {
-        "name": "open", "segments": [{"label": "stop", "duration_s": 60.0,
-                                      "intention": "stop", "force_n": [0, 0, 0],
-                                      "step_length_mm": 100.0}],
+        "name": "open",
+        "segments": [
+            {
+                "label": "stop",
+                "duration_s": 60.0,
+                "intention": "stop",
+                "force_n": [0, 0, 0],
+                "step_length_mm": 100.0,
+            }
+        ],
         "world": {"walls": [{"x0_m": 50, "y0_m": -50, "x1_m": 50, "y1_m": 50}]},
     }
     path = tmp_path / "open.yaml"
@@ -42,8 +50,13 @@ def open_world(tmp_path: Path) -> Path:
 
 
 def settings(robot_id, zenoh_settings, scenario: Path) -> SimFollowerSettings:
-    return SimFollowerSettings(robot_id=robot_id, zenoh=zenoh_settings, scenario=str(scenario),
-                               port=free_tcp_port(), truth_hz=100.0)
+    return SimFollowerSettings(
+        robot_id=robot_id,
+        zenoh=zenoh_settings,
+        scenario=str(scenario),
+        port=free_tcp_port(),
+        truth_hz=100.0,
+    )
 
 
 class Host:
@@ -73,11 +86,18 @@ class Host:
         self.seq = (self.seq + 1) % 65536
 
     def drive(self, seconds: float, mm_s: float = 200.0) -> None:
-        end = time.monotonic() + seconds
+        self.drive_until(lambda: None, seconds, mm_s)
+
+    def drive_until(self, done: Callable[[], Any], timeout_s: float, mm_s: float = 200.0) -> Any:
+        """Command ``mm_s`` on both wheels every 20 ms until ``done()`` is truthy (or None)."""
+        end = time.monotonic() + timeout_s
         while time.monotonic() < end:
             self.send(MotionFrame(mm_s, mm_s, 0.0, 0.0, Outrigger.HOLD))
             self.pump()
+            if found := done():
+                return found
             time.sleep(0.02)
+        return None
 
     def close(self) -> None:
         self.port.close()
@@ -111,8 +131,7 @@ def collect(inbox, seconds: float) -> list[Any]:
     return out
 
 
-def test_ready_on_connect_then_telemetry_at_30_hz(make_bus, robot_id, zenoh_settings,
-                                                  open_world):
+def test_ready_on_connect_then_telemetry_at_30_hz(make_bus, robot_id, zenoh_settings, open_world):
     s = settings(robot_id, zenoh_settings, open_world)
     with running(serve, s, make_bus(NAME)):
         host = Host(s.port)
@@ -128,8 +147,9 @@ def test_ready_on_connect_then_telemetry_at_30_hz(make_bus, robot_id, zenoh_sett
     assert all(f.range_status == (2, 2, 2, 2) for f in tele)
 
 
-def test_wheels_stop_within_250_ms_when_commands_stop(make_bus, robot_id, zenoh_settings,
-                                                      open_world):
+def test_wheels_stop_within_250_ms_when_commands_stop(
+    make_bus, robot_id, zenoh_settings, open_world
+):
     s = settings(robot_id, zenoh_settings, open_world)
     listener = make_bus("listener")
     truth = listener.subscribe(SIM_TRUTH)
@@ -163,8 +183,7 @@ def test_garbage_on_the_line_stops_the_wheels(make_bus, robot_id, zenoh_settings
     assert any(f.faults & 0x0080 for f in tele)  # RX_REJECTED reported
 
 
-def test_cut_link_stops_and_reconnect_is_a_reset(make_bus, robot_id, zenoh_settings,
-                                                 open_world):
+def test_cut_link_stops_and_reconnect_is_a_reset(make_bus, robot_id, zenoh_settings, open_world):
     s = settings(robot_id, zenoh_settings, open_world)
     listener = make_bus("listener")
     truth = listener.subscribe(SIM_TRUTH)
@@ -181,24 +200,40 @@ def test_cut_link_stops_and_reconnect_is_a_reset(make_bus, robot_id, zenoh_setti
         again.drive(0.5)
         wait_for(lambda: moving(truth))
         again.send(StopFrame())
-        wait_for(lambda: (t := truth.latest()) is not None and t.msg.left_wheel_mps == 0.0,
-                 timeout_s=0.2, period_s=0.005)
+        wait_for(
+            lambda: (t := truth.latest()) is not None and t.msg.left_wheel_mps == 0.0,
+            timeout_s=0.2,
+            period_s=0.005,
+        )
         again.close()
 
 
-def test_truth_reports_pose_and_obstacles(make_bus, robot_id, zenoh_settings):
-    s = SimFollowerSettings(robot_id=robot_id, zenoh=zenoh_settings, port=free_tcp_port(),
-                            scenario=str(Path("config/scenarios/sim_default.yaml").resolve()))
+def test_truth_reports_pose_and_obstacles(make_bus, robot_id, zenoh_settings, tmp_path):
+    # The default world, its walker held back: it sets off 5 s after the simulation starts,
+    # and on a busy host the first drive can come later than that.
+    scenario = yaml.safe_load(Path("config/scenarios/sim_default.yaml").read_text())
+    for mover in scenario["world"]["movers"]:
+        mover["start_s"] = 600.0
+    path = tmp_path / "default_still.yaml"
+    path.write_text(yaml.safe_dump(scenario))
+    s = SimFollowerSettings(
+        robot_id=robot_id, zenoh=zenoh_settings, port=free_tcp_port(), scenario=str(path)
+    )
     listener = make_bus("listener")
     truth = listener.subscribe(SIM_TRUTH)
     with running(serve, s, make_bus(NAME)):
         host = Host(s.port)
-        host.drive(1.5)
-        last = wait_for(lambda: truth.latest())
+        # Until the pose shows the drive: a busy host may start the simulation late, and a
+        # fixed drive time then reads a pose from before the wheels got going. From 0.3 m on,
+        # the corridor's side wall is nearer than the end wall behind the start.
+        last = host.drive_until(
+            lambda: (t := truth.latest()) is not None and t.msg.x_m > 0.3 and t, timeout_s=15.0
+        )
         host.close()
+    assert last, "the follower did not drive 0.3 m in 15 s of commands"
     t = last.msg
-    assert t.x_m > 0.15 and abs(t.y_m) < 0.01
+    assert abs(t.y_m) < 0.01
     kinds = [o.kind for o in t.obstacles]
     assert kinds.count("wall") == 4 and kinds.count("box") == 1 and kinds.count("mover") == 1
-    assert t.nearest_obstacle_m == pytest.approx(1.1, abs=0.01)  # corridor wall at 1.2 m
+    assert t.nearest_obstacle_m == pytest.approx(1.1, abs=0.01)  # side wall at 1.2 m
     assert t.collisions == 0 and not t.in_collision

@@ -31,10 +31,15 @@ BOUND_MM = 0.6
 def scenario(tmp_path: Path, steps_mm: list[float], duration_s: float = 0.6) -> Path:
     path = tmp_path / "steps.yaml"
     segments = [
-        {"label": f"s{i}", "duration_s": duration_s, "intention": "move",
-         "force_n": [0, 0, 0], "step_length_mm": mm}
+        {
+            "label": f"s{i}",
+            "duration_s": duration_s,
+            "intention": "move",
+            "force_n": [0, 0, 0],
+            "step_length_mm": mm,
+        }
         for i, mm in enumerate(steps_mm)
-    ]  # fmt: skip
+    ]
     path.write_text(yaml.safe_dump({"name": "steps", "segments": segments}))
     return path
 
@@ -80,8 +85,9 @@ def test_step_lengths_follow_the_simulated_scenario(make_bus, robot_id, zenoh_se
     cfg = settings(robot_id, zenoh_settings, source)
     with running(serve, cfg, vision_bus(make_bus, steps)):
         seen: list[StepLength] = collect(
-            steps, lambda s: sum(m.step_length_mm is not None and m.step_length_mm > 400
-                                 for m in s) >= 5)  # fmt: skip
+            steps,
+            lambda s: sum(m.step_length_mm is not None and m.step_length_mm > 400 for m in s) >= 5,
+        )
     assert all(m.valid and m.markers_found == 2 for m in seen)
     lengths = [m.step_length_mm for m in seen if m.step_length_mm is not None]
     assert all(min(abs(x - 120.0), abs(x - 480.0)) <= BOUND_MM for x in lengths)
@@ -120,7 +126,8 @@ def test_status_reports_ok_with_counters(make_bus, robot_id, zenoh_settings, tmp
     cfg = settings(robot_id, zenoh_settings, source, status_period_s=0.2)
     with running(serve, cfg, vision_bus(make_bus, status)):
         seen: list[DeviceStatus] = collect(
-            status, lambda s: any(m.state == "ok" and m.counters["valid"] >= 5 for m in s))
+            status, lambda s: any(m.state == "ok" and m.counters["valid"] >= 5 for m in s)
+        )
     ok = [m for m in seen if m.state == "ok"]
     assert ok[-1].device == source and ok[-1].counters["invalid"] == 0
 
@@ -147,11 +154,17 @@ def test_missing_source_reconnects_and_publishes_no_lengths(
 ):
     watcher = make_bus("watcher")
     steps, status = watcher.subscribe(STEP_LENGTH), watcher.subscribe(CAMERA_STATUS)
-    cfg = settings(robot_id, zenoh_settings, f"sim:{tmp_path / 'missing.yaml'}",
-                   backoff_initial_s=0.05, backoff_max_s=0.2)  # fmt: skip
+    cfg = settings(
+        robot_id,
+        zenoh_settings,
+        f"sim:{tmp_path / 'missing.yaml'}",
+        backoff_initial_s=0.05,
+        backoff_max_s=0.2,
+    )
     with running(serve, cfg, vision_bus(make_bus, steps, status)):
         seen: list[DeviceStatus] = collect(
-            status, lambda s: sum(m.state == "reconnecting" for m in s) >= 3)
+            status, lambda s: sum(m.state == "reconnecting" for m in s) >= 3
+        )
     details = [m.detail for m in seen if m.state == "reconnecting"]
     assert all("open failed" in d for d in details)
     assert "retry in 0.2 s" in details[-1]  # the back-off doubled up to its cap
@@ -182,11 +195,13 @@ def test_lost_camera_faults_then_reopens(make_bus, robot_id, zenoh_settings, mon
     monkeypatch.setattr(vision_service, "open_source", lambda spec, params: FlakyCamera(3))
     watcher = make_bus("watcher")
     steps, status = watcher.subscribe(STEP_LENGTH), watcher.subscribe(CAMERA_STATUS)
-    cfg = settings(robot_id, zenoh_settings, "0", lost_after_reads=2,
-                   backoff_initial_s=0.05, backoff_max_s=0.1)  # fmt: skip
+    cfg = settings(
+        robot_id, zenoh_settings, "0", lost_after_reads=2, backoff_initial_s=0.05, backoff_max_s=0.1
+    )
     with running(serve, cfg, vision_bus(make_bus, steps, status)):
         seen: list[DeviceStatus] = collect(
-            status, lambda s: sum(m.state == "fault" for m in s) >= 2)
+            status, lambda s: sum(m.state == "fault" for m in s) >= 2
+        )
         lengths = [r.msg.step_length_mm for r in steps.poll()]
     states = [m.state for m in seen]
     first_fault = states.index("fault")
@@ -205,7 +220,10 @@ def test_bad_source_spec_exits_2_naming_the_field(tmp_path, hub_endpoint, robot_
     env.update(LFR_ZENOH__CONNECT=f'["{hub_endpoint}"]', LFR_ROBOT_ID=robot_id)
     proc = subprocess.run(
         [sys.executable, "-m", "services.vision", "--config", str(bad)],
-        env=env, capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2
     assert "source" in proc.stderr and "rtsp" in proc.stderr

@@ -19,7 +19,7 @@ import pytest
 import zenoh
 
 from schemas.topics import DEFAULT_ROBOT_ID, MOTION_COMMAND, TOPICS, Topic, alive_key, robot_prefix
-from services.common.run_cmd import SERVICES
+from services.registry import BUS_CLIENTS, BY_NAME
 
 REPO = Path(__file__).resolve().parents[2]
 ROUTER_FILE = REPO / "config" / "zenoh" / "secure" / "router.json5"
@@ -71,7 +71,7 @@ def keys(subject: str, message: str, flow: str) -> set[str]:
 
 
 def module(service: str) -> ModuleType:
-    return importlib.import_module(SERVICES[service])
+    return importlib.import_module(BY_NAME[service].main_module)
 
 
 def puts_on(key: str) -> set[str]:
@@ -120,7 +120,7 @@ def test_every_subject_is_one_certificate_cn_over_tls() -> None:
 
 
 def test_identities_are_the_services_and_the_certificates() -> None:
-    assert set(subjects()) == (set(SERVICES) - NO_IDENTITY) | EXTRA_IDENTITIES
+    assert set(subjects()) == (set(BUS_CLIENTS) - NO_IDENTITY) | EXTRA_IDENTITIES
     assert {t.publisher for t in TOPICS} <= set(subjects())
     script = MAKE_CERTS.read_text()
     match = re.search(r"^DEFAULT_IDENTITIES=\(([^)]*)\)", script, re.MULTILINE)
@@ -138,17 +138,17 @@ def test_only_motion_commands_and_only_gateway_reports_the_follower() -> None:
     assert puts_on("lfr/*/follower/**") == {"gateway"}
 
 
-@pytest.mark.parametrize("subject", sorted(set(SERVICES) - NO_IDENTITY | EXTRA_IDENTITIES))
+@pytest.mark.parametrize("subject", sorted(set(BUS_CLIENTS) - NO_IDENTITY | EXTRA_IDENTITIES))
 def test_publish_grants_are_the_registry_keys(subject: str) -> None:
     owned = {topic_key(t) for t in TOPICS if t.publisher == subject}
-    if subject in SERVICES:  # the registry and the module's PUBLISHES agree
+    if subject in BUS_CLIENTS:  # the registry and the module's PUBLISHES agree
         assert {topic_key(t) for t in module(subject).PUBLISHES} == owned
     assert keys(subject, "put", "ingress") == owned
     # A declared publisher learns of matching subscribers on its own keys only.
     assert keys(subject, "declare_subscriber", "egress") == owned
 
 
-@pytest.mark.parametrize("service", sorted(set(SERVICES) - NO_IDENTITY))
+@pytest.mark.parametrize("service", sorted(set(BUS_CLIENTS) - NO_IDENTITY))
 def test_subscribe_grants_are_the_service_subscribes(service: str) -> None:
     wanted = {
         k.replace("<robot_id>", "*") if isinstance(k, str) else topic_key(k)
@@ -158,7 +158,7 @@ def test_subscribe_grants_are_the_service_subscribes(service: str) -> None:
     assert keys(service, "put", "egress") == wanted
 
 
-@pytest.mark.parametrize("subject", sorted(set(SERVICES) - NO_IDENTITY | EXTRA_IDENTITIES))
+@pytest.mark.parametrize("subject", sorted(set(BUS_CLIENTS) - NO_IDENTITY | EXTRA_IDENTITIES))
 def test_no_grant_beyond_pubsub_and_own_liveliness(subject: str) -> None:
     pubsub = {("put", "ingress"), ("put", "egress")}
     pubsub |= {("declare_subscriber", "ingress"), ("declare_subscriber", "egress")}
@@ -177,4 +177,4 @@ def test_no_grant_beyond_pubsub_and_own_liveliness(subject: str) -> None:
         for topic in TOPICS:  # lfr watch may look at any key
             assert any(zenoh.KeyExpr(k).includes(zenoh.KeyExpr(topic_key(topic))) for k in reads)
     else:
-        assert other == (own_token if subject in SERVICES else set())
+        assert other == (own_token if subject in BUS_CLIENTS else set())

@@ -1,4 +1,4 @@
-"""Fuzzing both serial codecs beyond their own test files (issue 7, "Bad input").
+"""Fuzzing both serial codecs beyond their own test files (bad input, docs/reliability.md).
 
 tests/unit/test_leptrino_codec.py and tests/unit/test_protocol.py already cover random bytes,
 single-byte and bit corruption, garbage without DLE, random chunking and buffer bounds.
@@ -33,11 +33,18 @@ counts = st.tuples(int16, int16, int16, int16, int16, int16)
 lp_bodies = st.builds(lambda c, s: lp.encode_data_body(c, s), counts, st.integers(0, 255))
 f32 = st.floats(-10_000, 10_000, width=32, allow_nan=False)
 pr_frames = st.one_of(
-    st.builds(pr.MotionFrame, f32, f32, f32, f32, st.sampled_from(pr.Outrigger),
-              st.just(pr.CommandFlags.NONE)),
+    st.builds(
+        pr.MotionFrame,
+        f32,
+        f32,
+        f32,
+        f32,
+        st.sampled_from(pr.Outrigger),
+        st.just(pr.CommandFlags.NONE),
+    ),
     st.builds(pr.StopFrame, st.sampled_from(pr.StopReason)),
     st.builds(pr.ReadyFrame, st.integers(0, 255)),
-)  # fmt: skip
+)
 pr_wires = st.tuples(pr_frames, st.integers(0, 0xFFFF)).map(lambda fs: pr.encode(*fs))
 lp_wires = lp_bodies.map(lp.encode_frame)
 T = TypeVar("T")
@@ -46,6 +53,7 @@ T = TypeVar("T")
 def _counts(rng: random.Random, lo: int, hi: int) -> lp.Counts:
     a, b, c, d, e, f = (rng.randint(lo, hi) for _ in range(6))
     return (a, b, c, d, e, f)
+
 
 GOOD_BODY = lp.encode_data_body((7, 8, 9, 10, 11, 12))
 
@@ -72,9 +80,10 @@ def _is_subsequence(small: list[T], big: list[T]) -> bool:
 
 
 @settings(max_examples=80, deadline=None, derandomize=True)
-@given(st.lists(st.tuples(st.binary(max_size=60) | pr_wires, lp_bodies), min_size=1,
-                max_size=10),
-       st.lists(st.integers(1, 50), max_size=30))  # fmt: skip
+@given(
+    st.lists(st.tuples(st.binary(max_size=60) | pr_wires, lp_bodies), min_size=1, max_size=10),
+    st.lists(st.integers(1, 50), max_size=30),
+)
 def test_leptrino_resyncs_within_two_frames_after_any_garbage(
     parts: list[tuple[bytes, bytes]], sizes: list[int]
 ) -> None:
@@ -83,8 +92,11 @@ def test_leptrino_resyncs_within_two_frames_after_any_garbage(
     wire = b"".join(g + lp.encode_frame(b) for g, b in parts)
     got = _lp_feed(_chunked(wire, sizes))
     assert set(got) <= {b for _, b in parts}
-    safe = [b for i, (g, b) in enumerate(parts)
-            if not g and all(not parts[j][0] for j in range(max(0, i - 1), i))]  # fmt: skip
+    safe = [
+        b
+        for i, (g, b) in enumerate(parts)
+        if not g and all(not parts[j][0] for j in range(max(0, i - 1), i))
+    ]
     assert _is_subsequence(safe, got)
 
 
@@ -120,8 +132,7 @@ def test_leptrino_splice_false_accept_rate_is_the_xor_bcc_limit() -> None:
     rng = random.Random(7)
     trials, accepted = 20_000, 0
     for _ in range(trials):
-        a, b = (lp.encode_data_body(_counts(rng, -2000, 2000))
-                for _ in range(2))  # fmt: skip
+        a, b = (lp.encode_data_body(_counts(rng, -2000, 2000)) for _ in range(2))
         wa, wb = lp.encode_frame(a), lp.encode_frame(b)
         cut = rng.randint(3, min(len(wa), len(wb)) - 2)
         got = _lp_feed([wa[:cut] + wb[cut:]])
@@ -140,9 +151,14 @@ def _pr_feed(chunks: list[bytes]) -> list[pr.Decoded]:
 
 
 @settings(max_examples=80, deadline=None, derandomize=True)
-@given(st.lists(st.tuples(st.lists(lp_wires, max_size=3), pr_frames, st.integers(0, 0xFFFF)),
-                min_size=1, max_size=10),
-       st.lists(st.integers(1, 50), max_size=30))  # fmt: skip
+@given(
+    st.lists(
+        st.tuples(st.lists(lp_wires, max_size=3), pr_frames, st.integers(0, 0xFFFF)),
+        min_size=1,
+        max_size=10,
+    ),
+    st.lists(st.integers(1, 50), max_size=30),
+)
 def test_protocol_rejects_leptrino_traffic_and_keeps_every_delimited_frame(
     parts: list[tuple[list[bytes], pr.Frame, int]], sizes: list[int]
 ) -> None:
@@ -156,10 +172,10 @@ def test_protocol_rejects_leptrino_traffic_and_keeps_every_delimited_frame(
 
 
 @settings(max_examples=100, deadline=None, derandomize=True)
-@given(st.lists(st.tuples(pr_frames, st.integers(0, 0xFFFF)), min_size=2, max_size=6),
-       st.data())  # fmt: skip
-def test_protocol_splices_are_rejected(sent: list[tuple[pr.Frame, int]],
-                                       data: st.DataObject) -> None:  # fmt: skip
+@given(st.lists(st.tuples(pr_frames, st.integers(0, 0xFFFF)), min_size=2, max_size=6), st.data())
+def test_protocol_splices_are_rejected(
+    sent: list[tuple[pr.Frame, int]], data: st.DataObject
+) -> None:
     wires = [pr.encode(f, s) for f, s in sent]
     a, b = data.draw(st.integers(0, len(wires) - 1)), data.draw(st.integers(0, len(wires) - 1))
     cut_a = data.draw(st.integers(1, len(wires[a]) - 1))  # keep a's head, drop its delimiter
@@ -179,8 +195,14 @@ def test_protocol_long_run_with_mixed_faults() -> None:
     rng = random.Random(11)
     wire, sent, must_arrive, glued = bytearray(), {}, [], False
     for seq in range(5_000):
-        frame = pr.MotionFrame(rng.uniform(-500, 500), rng.uniform(-500, 500), 0.0, 0.0,
-                               pr.Outrigger.HOLD, pr.CommandFlags.NONE)  # fmt: skip
+        frame = pr.MotionFrame(
+            rng.uniform(-500, 500),
+            rng.uniform(-500, 500),
+            0.0,
+            0.0,
+            pr.Outrigger.HOLD,
+            pr.CommandFlags.NONE,
+        )
         raw = bytearray(pr.encode(frame, seq))
         fault = rng.randrange(4) if rng.random() < 0.2 else None
         if fault == 0:
@@ -213,8 +235,7 @@ def test_leptrino_long_run_with_mixed_faults() -> None:
     wire, expected, previous_ok = bytearray(), [], True
     bodies = []
     for _ in range(5_000):
-        body = lp.encode_data_body(_counts(rng, -32000, 32000),
-                                   rng.choice((0, 4)))  # fmt: skip
+        body = lp.encode_data_body(_counts(rng, -32000, 32000), rng.choice((0, 4)))
         bodies.append(body)
         raw = bytearray(lp.encode_frame(body))
         damaged = rng.random() < 0.2

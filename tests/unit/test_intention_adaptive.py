@@ -9,8 +9,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.intention.adaptive import AdaptiveFilter, AdaptiveShapeError, raw_class
-from services.intention.behavior_map import BEHAVIORS, MOVE, OPERATE_ARM, STOP, classify
+from services.intention.adaptive import AdaptiveFilter, AdaptiveShapeError
+from services.intention.behavior_map import (
+    BEHAVIORS,
+    INTENTION,
+    MOVE,
+    OPERATE_ARM,
+    STOP,
+    classify,
+)
 from services.intention.estimator import (
     BatchEstimator,
     BatchInputs,
@@ -106,10 +113,11 @@ def test_a_stale_sample_resets_the_adaptive_state() -> None:
     assert estimator.step(sample(ARM_FORCE, 100.0), 6).behavior == "stop"
 
 
-def test_raw_class_ignores_risk_and_zero() -> None:
-    assert raw_class(0.5, -0.5) == MOVE
-    assert raw_class(-0.5, 0.5) == OPERATE_ARM
-    assert raw_class(0.0, -1.0) == STOP
+def test_raw_class_is_the_map_without_avoidance() -> None:
+    assert INTENTION == (MOVE, MOVE, OPERATE_ARM, OPERATE_ARM, STOP)
+    assert INTENTION[classify(0.5, -0.5, 0.3)] == MOVE
+    assert INTENTION[classify(-0.5, 0.5, 0.0)] == OPERATE_ARM
+    assert INTENTION[classify(0.0, -1.0, 1.0)] == STOP  # a zero on M is stop
 
 
 def test_run_rejects_mismatched_arrays() -> None:
@@ -191,3 +199,103 @@ def test_the_paper_method_is_still_equation_2() -> None:
     adaptive = BatchEstimator(ADAPTIVE).run(inputs)
     assert np.array_equal(adaptive.movement, result.movement)  # same raw indices
     assert not np.array_equal(adaptive.behavior, result.behavior)
+
+
+# The force cues of the model: what counts as a change is a turn of (fx, |fz|) towards the
+# new class's direction, not a departure from the held pattern.
+
+
+def scaled(force: tuple[float, float, float], factor: float) -> tuple[float, float, float]:
+    return (force[0] * factor, force[1] * factor, force[2] * factor)
+
+
+def test_an_unloading_hand_during_a_foot_slip_is_not_a_change() -> None:
+    # The startled hand relaxes to 30 % of the arm grip along its own direction: not a turn.
+    behaviors = arm_then([sample(scaled(ARM_FORCE, 0.3), 450.0)] * 8)
+    assert set(behaviors[1:]) == {"operate_arm"}
+
+
+def test_a_harder_pull_along_the_arm_direction_is_not_a_change() -> None:
+    behaviors = arm_then([sample(scaled(ARM_FORCE, 1.8), 450.0)] * 8)
+    assert set(behaviors[1:]) == {"operate_arm"}
+
+
+def test_lowering_instead_of_lifting_is_the_same_arm_direction() -> None:
+    # The sign of fz (lift or lower) does not matter: |fz| is what tilts out of forward.
+    lowering = (ARM_FORCE[0], 0.0, -ARM_FORCE[2])
+    behaviors = arm_then([sample(lowering, 450.0)] * 8)
+    assert set(behaviors[1:]) == {"operate_arm"}
+
+
+def test_a_one_sample_jolt_towards_forward_does_not_confirm_a_slip() -> None:
+    jolt = sample((ARM_FORCE[0] + 10.0, 0.0, ARM_FORCE[2] - 10.0), 450.0)
+    behaviors = arm_then([jolt] + [sample(ARM_FORCE, 450.0)] * 7)
+    assert set(behaviors[1:]) == {"operate_arm"}
+
+
+def test_the_same_turn_held_two_samples_is_followed() -> None:
+    turned = sample((ARM_FORCE[0] + 10.0, 0.0, ARM_FORCE[2] - 10.0), 450.0)
+    behaviors = arm_then([turned] * 3)
+    assert behaviors[10] == "operate_arm"
+    assert behaviors[11] == "move"
+
+
+def test_a_slow_turn_towards_forward_is_followed_before_the_burst_dwell() -> None:
+    # The feet switch at once, the hand turns 0.5 N per sample towards the forward push: no
+    # single sample turns far enough, the summed turn does, well before 9 samples.
+    turning = [
+        sample((ARM_FORCE[0] + 0.3 * k, 0.0, ARM_FORCE[2] - 0.4 * k), 450.0) for k in range(1, 9)
+    ]
+    behaviors = arm_then(turning)
+    assert "move" in behaviors
+    first_move = behaviors.index("move")
+    assert 10 + 1 <= first_move < 10 + 8
+
+
+def test_noise_estimate_follows_the_sensor_and_scales_the_threshold() -> None:
+    rng = np.random.default_rng(3)
+    params = AdaptiveParams(depart_ratio=0.1)  # so that the noise term sets the threshold
+    quiet, noisy = AdaptiveFilter(params), AdaptiveFilter(params)
+    for _ in range(200):
+        quiet.step(-0.5, 0.5, -1.0, 6.0 + rng.normal(0, 0.4), 12.0 + rng.normal(0, 0.4))
+        noisy.step(-0.5, 0.5, -1.0, 6.0 + rng.normal(0, 2.5), 12.0 + rng.normal(0, 2.5))
+    assert 0.25 < quiet.noise_n < 0.6
+    assert 1.8 < noisy.noise_n < 3.2
+    # A 5 N turn towards forward is evidence with a quiet hand, within the noise of a shaky one.
+    quiet_turn, quiet_limit = quiet._toward(MOVE, 10.0, 9.0)
+    noisy_turn, noisy_limit = noisy._toward(MOVE, 10.0, 9.0)
+    assert quiet_turn > quiet_limit
+    assert noisy_turn < noisy_limit
+
+
+def feet_first_session() -> list[EstimatorInputs]:
+    """Arm work; the feet re-step to moving 2.4 s before the hand re-grips; moving; arm."""
+    samples = [sample(ARM_FORCE, 100.0)] * 30
+    samples += [sample(ARM_FORCE, 450.0)] * 12 + [sample(MOVE_FORCE, 450.0)] * 30
+    return samples + [sample(ARM_FORCE, 100.0)] * 6
+
+
+def test_an_operator_who_re_steps_first_gets_the_paper_decision_on_held_patterns() -> None:
+    slip = [sample(ARM_FORCE, 450.0)] * 8 + [sample(ARM_FORCE, 100.0)] * 5
+    tail = feet_first_session()[-6:]
+    learned = live_behaviors(ADAPTIVE, feet_first_session() + slip)
+    paper = live_behaviors(EstimatorParams(), feet_first_session() + slip)
+    # Without that history the same slip shortly after a change to arm work is held.
+    fresh = live_behaviors(ADAPTIVE, [sample(MOVE_FORCE, 450.0)] * 40 + tail + slip)
+    start = len(feet_first_session())
+    assert set(fresh[-len(slip) :]) == {"operate_arm"}
+    assert "move" in paper[start : start + 8]  # equation (2) follows this slip
+    assert learned[start : start + 8] == paper[start : start + 8]
+
+
+def test_the_paper_class_is_computed_alongside_as_equation_2() -> None:
+    rng = np.random.default_rng(11)
+    params = EstimatorParams()
+    m, a = rng.normal(0.0, 0.5, 200), rng.normal(0.0, 0.5, 200)
+    f = AdaptiveFilter(AdaptiveParams(), params.gain_movement, params.gain_arm, 30)
+    pm, pa = np.concatenate((np.zeros(30), m)), np.concatenate((np.zeros(30), a))
+    for k in range(200):
+        expected = classify(
+            m[k] + 1.2 / 30 * pm[k : k + 30].sum(), a[k] + 1.5 / 30 * pa[k : k + 30].sum(), -1.0
+        )
+        assert f._paper(float(m[k]), float(a[k])) == expected

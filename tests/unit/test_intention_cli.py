@@ -1,4 +1,4 @@
-"""``lfr estimate`` and ``lfr plot`` against the CLI contract of issue 3."""
+"""``lfr estimate`` and ``lfr plot`` against their CLI contract (the README's usage)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.intention import cli
-from services.intention.cli import main
-from services.intention.csv_io import OUTPUT_HEADER, CsvCellError, read_input_csv
 from services.intention.estimator import (
     BatchEstimator,
     EstimateResult,
@@ -21,6 +18,9 @@ from services.intention.estimator import (
     LiveEstimator,
 )
 from services.intention.params import EstimatorParams
+from tools.estimate import cli
+from tools.estimate.cli import main
+from tools.estimate.csv_io import OUTPUT_HEADER, CsvCellError, read_input_csv
 
 ROOT = Path(__file__).resolve().parents[2]
 HEADER = "t,fx,fy,fz,step_length,distance,velocity,comment"
@@ -215,7 +215,7 @@ def test_module_entry_point_runs(tmp_path: Path) -> None:
         [
             sys.executable,
             "-m",
-            "services.intention.cli",
+            "tools.estimate.cli",
             "estimate",
             str(tmp_path / "in.csv"),
             "--output",

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from services.intention.behavior_map import BEHAVIORS, classify, classify_array
+from services.intention.behavior_map import BEHAVIORS, classify
 from services.intention.estimator import (
     BatchEstimator,
     BatchInputs,
@@ -16,7 +16,8 @@ from services.intention.estimator import (
     EstimatorInputs,
     LiveEstimator,
 )
-from services.intention.history import History, HistoryArray, HistoryLengthError
+from services.intention.history import History, HistoryLengthError
+from services.intention.kind import MANY, ONE
 from services.intention.params import EstimatorParams
 
 ARM_WORK = EstimatorInputs(0.0, 0.0, 12.0, 100.0, ((None, 0.0),))  # M = -1, A = 1, R = -1
@@ -38,12 +39,13 @@ MOVING = EstimatorInputs(12.0, 0.0, 0.0, 450.0, ((None, 0.0),))  # M = 1, A = -1
 )
 def test_behavior_map_table2(m: float, a: float, r: float, expected: str) -> None:
     assert BEHAVIORS[classify(m, a, r)] == expected
-    codes = classify_array(np.array([m]), np.array([a]), np.array([r]))
+    codes = classify(np.array([m, m]), np.array([a, a]), np.array([r, r]))
+    assert codes.dtype == np.uint8
     assert BEHAVIORS[int(codes[0])] == expected
 
 
 def test_equation2_starts_from_zeros_and_averages_previous_n() -> None:
-    h = History(length=3, gain=1.5)
+    h = History(length=3, gain=1.5, kind=ONE)
     assert h.correct(1.0) == 1.0  # past values count as 0
     assert h.correct(0.0) == pytest.approx(0.5)  # 0 + 1.5/3 * (1)
     assert h.correct(0.0) == pytest.approx(0.5)  # window 0, 1, 0
@@ -53,11 +55,11 @@ def test_equation2_starts_from_zeros_and_averages_previous_n() -> None:
     assert h.correct(0.25) == 0.25
 
 
-def test_history_array_matches_scalar_across_chunks() -> None:
+def test_history_chunks_match_single_samples() -> None:
     values = np.random.default_rng(0).uniform(-1, 1, 200)
-    scalar = History(30, 1.2)
+    scalar = History(30, 1.2, ONE)
     expected = [scalar.correct(float(v)) for v in values]
-    batch = HistoryArray(30, 1.2)
+    batch = History(30, 1.2, MANY)
     got = np.concatenate(
         [batch.correct(values[a:b]) for a, b in ((0, 7), (7, 7), (7, 150), (150, 200))]
     )
@@ -67,7 +69,7 @@ def test_history_array_matches_scalar_across_chunks() -> None:
 
 def test_history_length_must_be_positive() -> None:
     with pytest.raises(HistoryLengthError):
-        History(0, 1.0)
+        History(0, 1.0, ONE)
 
 
 def test_history_keeps_arm_operation_through_a_short_slip() -> None:

@@ -1,4 +1,4 @@
-"""Membership functions and rule bases against the issue's numbers and the paper's tables."""
+"""Membership functions and rule bases against the project's defaults and the paper's tables."""
 
 from __future__ import annotations
 
@@ -16,19 +16,31 @@ from services.intention.fuzzy import (
     MOVEMENT_TABLE,
     RISK_TABLE,
     Partition,
-    infer2,
-    infer2_array,
-    infer3,
-    infer3_array,
+    Rules2,
+    Rules3,
+    Table3,
+    memberships,
 )
+from services.intention.kind import MANY, ONE
 from services.intention.params import EstimatorParams
 
 BENCH = Path(__file__).resolve().parents[2] / "bench" / "bench_estimator.py"
 P = EstimatorParams()
-DIST = Partition(P.distance_peaks_m)
-VEL = Partition(P.velocity_peaks_mps)
-FORCE = Partition(P.force_peaks_n)
-STEP = Partition(P.step_peaks_mm)
+DIST = Partition(P.distance_peaks_m, ONE)
+VEL = Partition(P.velocity_peaks_mps, ONE)
+FORCE = Partition(P.force_peaks_n, ONE)
+STEP = Partition(P.step_peaks_mm, ONE)
+RISK_RULES = Rules2(RISK_TABLE, ONE)
+MOVEMENT_RULES = Rules3(MOVEMENT_TABLE, ONE)
+ARM_RULES = Rules3(ARM_TABLE, ONE)
+
+
+def risk(d: float, v: float) -> float:
+    return RISK_RULES.infer(DIST.locate(d), VEL.locate(v))
+
+
+def force_step(rules: Rules3[float], fa: float, fb: float, s: float) -> float:
+    return rules.infer(FORCE.locate(fa), FORCE.locate(fb), STEP.locate(s))
 
 
 def shoulder_partition(x: float, peaks: tuple[float, ...]) -> list[float]:
@@ -58,7 +70,7 @@ def shoulder_partition(x: float, peaks: tuple[float, ...]) -> list[float]:
     ],
 )
 def test_force_memberships_match_issue(x: float, expected: list[float]) -> None:
-    assert FORCE.memberships(x) == pytest.approx(expected, abs=1e-15)
+    assert memberships(FORCE, x) == pytest.approx(expected, abs=1e-15)
 
 
 @pytest.mark.parametrize(
@@ -66,17 +78,17 @@ def test_force_memberships_match_issue(x: float, expected: list[float]) -> None:
     [(0.0, 1.0), (150.0, 1.0), (250.0, 0.5), (300.0, 0.25), (350.0, 0.0), (900.0, 0.0)],
 )
 def test_step_memberships_small_and_big_complement(x: float, small: float) -> None:
-    s, b = STEP.memberships(x)
+    s, b = memberships(STEP, x)
     assert s == pytest.approx(small, abs=1e-15)
     assert b == pytest.approx(1.0 - small, abs=1e-15)
 
 
 def test_distance_and_velocity_shoulders() -> None:
-    assert DIST.memberships(0.0) == [1.0, 0.0, 0.0, 0.0, 0.0]
-    assert DIST.memberships(0.4) == pytest.approx([0.0, 0.5, 0.5, 0.0, 0.0])
-    assert DIST.memberships(math.inf) == [0.0, 0.0, 0.0, 0.0, 1.0]
-    assert VEL.memberships(-0.3) == [1.0, 0.0, 0.0, 0.0, 0.0]  # receding = very slow
-    assert VEL.memberships(0.35) == pytest.approx([0.0, 0.0, 0.0, 0.5, 0.5])
+    assert memberships(DIST, 0.0) == [1.0, 0.0, 0.0, 0.0, 0.0]
+    assert memberships(DIST, 0.4) == pytest.approx([0.0, 0.5, 0.5, 0.0, 0.0])
+    assert memberships(DIST, math.inf) == [0.0, 0.0, 0.0, 0.0, 1.0]
+    assert memberships(VEL, -0.3) == [1.0, 0.0, 0.0, 0.0, 0.0]  # receding = very slow
+    assert memberships(VEL, 0.35) == pytest.approx([0.0, 0.0, 0.0, 0.5, 0.5])
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -84,7 +96,7 @@ def test_partitions_match_reference_formula(seed: int) -> None:
     rng = np.random.default_rng(seed)
     for part, lo, hi in ((DIST, -0.2, 1.6), (VEL, -0.2, 0.6), (FORCE, -15, 15), (STEP, 0, 500)):
         for x in rng.uniform(lo, hi, 200):
-            assert part.memberships(float(x)) == pytest.approx(
+            assert memberships(part, float(x)) == pytest.approx(
                 shoulder_partition(float(x), part.peaks), abs=1e-12
             )
 
@@ -137,7 +149,7 @@ def test_firing_only_rules_equal_full_rule_base(seed: int) -> None:
         ref_r = full_rule_base(
             risk_w, [shoulder_partition(d, DIST.peaks), shoulder_partition(v, VEL.peaks)]
         )
-        assert infer2(RISK_TABLE, DIST, d, VEL, v) == pytest.approx(ref_r, abs=1e-12)
+        assert risk(d, v) == pytest.approx(ref_r, abs=1e-12)
         ref_m = full_rule_base(
             move_w,
             [
@@ -146,19 +158,19 @@ def test_firing_only_rules_equal_full_rule_base(seed: int) -> None:
                 shoulder_partition(s, STEP.peaks),
             ],
         )
-        assert infer3(MOVEMENT_TABLE, FORCE, fx, fy, STEP, s) == pytest.approx(ref_m, abs=1e-12)
+        assert force_step(MOVEMENT_RULES, fx, fy, s) == pytest.approx(ref_m, abs=1e-12)
 
 
 def test_paper_corner_cases() -> None:
     # Very near is risky whatever the velocity; very far and slow is safe.
-    assert infer2(RISK_TABLE, DIST, 0.05, VEL, 0.0) == 0.5
-    assert infer2(RISK_TABLE, DIST, 3.0, VEL, 0.0) == -1.0
+    assert risk(0.05, 0.0) == 0.5
+    assert risk(3.0, 0.0) == -1.0
     # No force and a big step: movement 0 (Table 4's ZO/ZO/B); small step: -1.
-    assert infer3(MOVEMENT_TABLE, FORCE, 0.0, 0.0, STEP, 500.0) == 0.0
-    assert infer3(MOVEMENT_TABLE, FORCE, 0.0, 0.0, STEP, 50.0) == -1.0
+    assert force_step(MOVEMENT_RULES, 0.0, 0.0, 500.0) == 0.0
+    assert force_step(MOVEMENT_RULES, 0.0, 0.0, 50.0) == -1.0
     # Force with a small step is arm work; with a big step it is not.
-    assert infer3(ARM_TABLE, FORCE, 0.0, 12.0, STEP, 50.0) == 1.0
-    assert infer3(ARM_TABLE, FORCE, 0.0, 12.0, STEP, 500.0) == -1.0
+    assert force_step(ARM_RULES, 0.0, 12.0, 50.0) == 1.0
+    assert force_step(ARM_RULES, 0.0, 12.0, 500.0) == -1.0
 
 
 def test_vectorised_inference_is_bit_identical() -> None:
@@ -169,11 +181,27 @@ def test_vectorised_inference_is_bit_identical() -> None:
     fa, fb = rng.uniform(-15, 15, (2, 2000))
     fa[::5] = 0.0  # exact peaks and shoulders too
     s = rng.choice([0.0, 150.0, 250.0, 350.0, 600.0], 2000)
-    r_vec = infer2_array(np.asarray(RISK_TABLE), DIST, d, VEL, v)
-    a_vec = infer3_array(np.asarray(ARM_TABLE), FORCE, fa, fb, STEP, s)
+    force = Partition(P.force_peaks_n, MANY).locate
+    r_vec = Rules2(RISK_TABLE, MANY).infer(
+        Partition(P.distance_peaks_m, MANY).locate(d),
+        Partition(P.velocity_peaks_mps, MANY).locate(v),
+    )
+    a_vec = Rules3(ARM_TABLE, MANY).infer(
+        force(fa), force(fb), Partition(P.step_peaks_mm, MANY).locate(s)
+    )
     for k in range(2000):
-        assert r_vec[k] == infer2(RISK_TABLE, DIST, float(d[k]), VEL, float(v[k]))
-        assert a_vec[k] == infer3(ARM_TABLE, FORCE, float(fa[k]), float(fb[k]), STEP, float(s[k]))
+        assert r_vec[k] == risk(float(d[k]), float(v[k]))
+        assert a_vec[k] == force_step(ARM_RULES, float(fa[k]), float(fb[k]), float(s[k]))
+
+
+@pytest.mark.parametrize("table", [MOVEMENT_TABLE, ARM_TABLE])
+def test_a_compiled_table_reads_each_rule_at_its_labels(table: Table3) -> None:
+    # At label peaks exactly one rule fires with strength 1, so equation (1) is its weight.
+    for a, b, c in itertools.product(range(3), range(3), range(2)):
+        fa, fb, s = P.force_peaks_n[a], P.force_peaks_n[b], P.step_peaks_mm[c]
+        assert force_step(Rules3(table, ONE), fa, fb, s) == table[a][b][c]
+    for i, j in itertools.product(range(5), range(5)):
+        assert risk(P.distance_peaks_m[i], P.velocity_peaks_mps[j]) == RISK_TABLE[i][j]
 
 
 def test_simpful_agrees_on_all_three_rule_bases() -> None:
@@ -198,8 +226,6 @@ def test_simpful_agrees_on_all_three_rule_bases() -> None:
         ):
             system.set_variable(name, value)
         out = system.Sugeno_inference(["risk", "movement", "arm"])
-        assert out["risk"] == pytest.approx(infer2(RISK_TABLE, DIST, d, VEL, v), abs=1e-12)
-        assert out["movement"] == pytest.approx(
-            infer3(MOVEMENT_TABLE, FORCE, fx, fy, STEP, s), abs=1e-12
-        )
-        assert out["arm"] == pytest.approx(infer3(ARM_TABLE, FORCE, fx, fz, STEP, s), abs=1e-12)
+        assert out["risk"] == pytest.approx(risk(d, v), abs=1e-12)
+        assert out["movement"] == pytest.approx(force_step(MOVEMENT_RULES, fx, fy, s), abs=1e-12)
+        assert out["arm"] == pytest.approx(force_step(ARM_RULES, fx, fz, s), abs=1e-12)

@@ -13,7 +13,10 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from mcapkit.reader import NotIndexedError
+from mcapkit.sink import McapSink, SchemaSpec, SinkParams
 from schemas.messages import (
+    Behavior,
     ForceSample,
     Header,
     IntentionEstimate,
@@ -24,14 +27,14 @@ from schemas.messages import (
     StepLength,
 )
 from schemas.topics import ESTIMATE, FORCE, MISOPERATION, OBSTACLE, STEP_LENGTH
-from services.intention.cli import main
-from services.intention.csv_io import OUTPUT_HEADER
 from services.intention.estimator import LiveEstimator
 from services.intention.inputs import Gathered, gather
-from services.intention.mcap_source import (
+from services.intention.params import EstimatorParams
+from tools.estimate.cli import main
+from tools.estimate.csv_io import OUTPUT_HEADER
+from tools.estimate.sampling import (
     ALIGN_LAG_NS,
     Estimated,
-    NotIndexedError,
     RecordingSampler,
     RobotChoiceError,
     Sample,
@@ -39,8 +42,6 @@ from services.intention.mcap_source import (
     SamplingError,
     reestimate,
 )
-from services.intention.params import EstimatorParams
-from services.recorder.sink import McapSink, SchemaSpec, SinkParams
 
 T0 = 1_767_225_600_000_000_000
 MS = 1_000_000
@@ -56,43 +57,85 @@ class Event:
 
 
 def force(stamp_ns: int, seq: int, fx: float, fz: float = 0.0, valid: bool = True) -> ForceSample:
-    return ForceSample(header=Header(stamp_ns=stamp_ns, seq=seq, source="leader_sensor"),
-                       fx_n=fx, fy_n=0.5, fz_n=fz, mx_nm=0, my_nm=0, mz_nm=0, valid=valid)
+    return ForceSample(
+        header=Header(stamp_ns=stamp_ns, seq=seq, source="leader_sensor"),
+        fx_n=fx,
+        fy_n=0.5,
+        fz_n=fz,
+        mx_nm=0,
+        my_nm=0,
+        mz_nm=0,
+        valid=valid,
+    )
 
 
 def step(stamp_ns: int, seq: int, mm: float | None) -> StepLength:
-    return StepLength(header=Header(stamp_ns=stamp_ns, seq=seq, source="vision"),
-                      step_length_mm=mm, markers_found=2 if mm is not None else 1,
-                      valid=mm is not None)
+    return StepLength(
+        header=Header(stamp_ns=stamp_ns, seq=seq, source="vision"),
+        step_length_mm=mm,
+        markers_found=2 if mm is not None else 1,
+        valid=mm is not None,
+    )
 
 
 def obstacle(stamp_ns: int, seq: int, distance_m: float | None) -> ObstacleState:
     reading = ObstacleReading(position="front", distance_m=distance_m, approach_velocity_mps=0.1)
-    return ObstacleState(header=Header(stamp_ns=stamp_ns, seq=seq, source="gateway"),
-                         sensors=(reading,))
+    return ObstacleState(
+        header=Header(stamp_ns=stamp_ns, seq=seq, source="gateway"), sensors=(reading,)
+    )
 
 
-def estimate(stamp_ns: int, seq: int, stamps: tuple[int | None, int | None, int | None]
-             ) -> IntentionEstimate:
+def estimate(
+    stamp_ns: int, seq: int, stamps: tuple[int | None, int | None, int | None]
+) -> IntentionEstimate:
     return IntentionEstimate(
-        header=Header(stamp_ns=stamp_ns, seq=seq, source="intention"), movement=None, arm=None,
-        risk=None, movement_corrected=None, arm_corrected=None, risk_corrected=None,
-        behavior="stop", raw_behavior="stop", stale=True, force_stamp_ns=stamps[0],
-        step_length_stamp_ns=stamps[1], obstacle_stamp_ns=stamps[2], oldest_input_age_s=None)
+        header=Header(stamp_ns=stamp_ns, seq=seq, source="intention"),
+        movement=None,
+        arm=None,
+        risk=None,
+        movement_corrected=None,
+        arm_corrected=None,
+        risk_corrected=None,
+        behavior=Behavior.STOP,
+        raw_behavior=Behavior.STOP,
+        stale=True,
+        force_stamp_ns=stamps[0],
+        step_length_stamp_ns=stamps[1],
+        obstacle_stamp_ns=stamps[2],
+        oldest_input_age_s=None,
+    )
 
 
 def event(log_ns: int, msg: Message, key: str) -> Event:
     return Event(log_ns, key, msg.model_dump_json().encode(), msg.header.stamp_ns)  # type: ignore[attr-defined]
 
 
-def write(path: Path, events: list[Event], metadata: dict[str, dict[str, str]] | None = None,
-          compression: str = "zstd", chunk_bytes: int = 4096) -> Path:
-    sink = McapSink(SinkParams(directory=path.parent, label=path.stem, compression=compression,
-                               chunk_size_bytes=chunk_bytes), metadata)
+def write(
+    path: Path,
+    events: list[Event],
+    metadata: dict[str, dict[str, str]] | None = None,
+    compression: str = "zstd",
+    chunk_bytes: int = 4096,
+) -> Path:
+    sink = McapSink(
+        SinkParams(
+            directory=path.parent,
+            label=path.stem,
+            compression=compression,
+            chunk_size_bytes=chunk_bytes,
+        ),
+        metadata,
+    )
     schema = SchemaSpec("Any", "{}")
     for e in sorted(events, key=lambda e: e.log_ns):
-        sink.write(e.key, e.payload, log_time_ns=e.log_ns, publish_time_ns=e.stamp_ns,
-                   sequence=0, schema=schema)
+        sink.write(
+            e.key,
+            e.payload,
+            log_time_ns=e.log_ns,
+            publish_time_ns=e.stamp_ns,
+            sequence=0,
+            schema=schema,
+        )
     sink.close()
     sink.stats.files[0].replace(path)
     return path
@@ -117,8 +160,11 @@ class Session:
 def random_session(seed: int, robot: str = "r1", seconds: float = 6.0) -> Session:
     """Inputs at jittery rates with gaps, invalid payloads and invalid sensor states."""
     rng = np.random.default_rng(seed)
-    keys = {"force": FORCE.key(robot), "step_length": STEP_LENGTH.key(robot),
-            "obstacle": OBSTACLE.key(robot)}
+    keys = {
+        "force": FORCE.key(robot),
+        "step_length": STEP_LENGTH.key(robot),
+        "obstacle": OBSTACLE.key(robot),
+    }
     periods_ms = {"force": 5.0, "step_length": 33.0, "obstacle": 33.0}
     events: list[Event] = []
     inputs: dict[str, list[tuple[int, int, Message | None]]] = {k: [] for k in keys}
@@ -135,8 +181,13 @@ def random_session(seed: int, robot: str = "r1", seconds: float = 6.0) -> Sessio
             log = t + int(rng.uniform(0.05, 3.0) * MS)
             msg: Message
             if name == "force":
-                msg = force(t, seq, (9.0, 5.0, -2.0)[phase] + rng.normal(0, 1),
-                            (0.0, 8.0, 1.0)[phase], valid=rng.random() > 0.01)
+                msg = force(
+                    t,
+                    seq,
+                    (9.0, 5.0, -2.0)[phase] + rng.normal(0, 1),
+                    (0.0, 8.0, 1.0)[phase],
+                    valid=rng.random() > 0.01,
+                )
             elif name == "step_length":
                 mm = None if rng.random() < 0.03 else (420.0, 90.0, 250.0)[phase]
                 msg = step(t, seq, mm)
@@ -185,8 +236,9 @@ def arrival(stream: list[tuple[int, int, Message | None]], now_ns: int) -> Messa
     return found
 
 
-def by_stamp(stream: list[tuple[int, int, Message | None]], stamp: int, until_ns: int
-             ) -> Message | None:
+def by_stamp(
+    stream: list[tuple[int, int, Message | None]], stamp: int, until_ns: int
+) -> Message | None:
     found = None
     for log, _order, msg in stream:
         if log <= until_ns and msg is not None and msg.header.stamp_ns == stamp:  # type: ignore[attr-defined]
@@ -194,19 +246,28 @@ def by_stamp(stream: list[tuple[int, int, Message | None]], stamp: int, until_ns
     return found
 
 
-def reference(session: Session, instants: Sequence[tuple[int, int, IntentionEstimate | None]],
-              age_s: float, align: bool) -> list[Gathered]:
+def reference(
+    session: Session,
+    instants: Sequence[tuple[int, int, IntentionEstimate | None]],
+    age_s: float,
+    align: bool,
+) -> list[Gathered]:
     out = []
     for now, log_e, recorded in instants:
         picked = []
-        for name, stamp_field in (("force", "force_stamp_ns"),
-                                  ("step_length", "step_length_stamp_ns"),
-                                  ("obstacle", "obstacle_stamp_ns")):
+        for name, stamp_field in (
+            ("force", "force_stamp_ns"),
+            ("step_length", "step_length_stamp_ns"),
+            ("obstacle", "obstacle_stamp_ns"),
+        ):
             stream = session.inputs[name]
             if align and recorded is not None:
                 stamp = getattr(recorded, stamp_field)
-                msg = None if stamp is None else (
-                    by_stamp(stream, stamp, log_e + ALIGN_LAG_NS) or arrival(stream, now))
+                msg = (
+                    None
+                    if stamp is None
+                    else (by_stamp(stream, stamp, log_e + ALIGN_LAG_NS) or arrival(stream, now))
+                )
             else:
                 msg = arrival(stream, now)
             picked.append(msg)
@@ -254,11 +315,13 @@ def test_grid_samples_match_the_reference_at_the_rate_from_the_first_input(
 
 def test_invalid_payloads_are_skipped_and_counted(tmp_path: Path) -> None:
     f = FORCE.key("r1")
-    events = [event(T0 + 1 * MS, force(T0, 0, 9.0), f),
-              Event(T0 + 2 * MS, f, GARBAGE, T0 + 2 * MS),
-              Event(T0 + 3 * MS, f, b"{", T0 + 3 * MS),
-              event(T0 + 4 * MS, step(T0, 0, 400.0), STEP_LENGTH.key("r1")),
-              event(T0 + 5 * MS, obstacle(T0, 0, None), OBSTACLE.key("r1"))]
+    events = [
+        event(T0 + 1 * MS, force(T0, 0, 9.0), f),
+        Event(T0 + 2 * MS, f, GARBAGE, T0 + 2 * MS),
+        Event(T0 + 3 * MS, f, b"{", T0 + 3 * MS),
+        event(T0 + 4 * MS, step(T0, 0, 400.0), STEP_LENGTH.key("r1")),
+        event(T0 + 5 * MS, obstacle(T0, 0, None), OBSTACLE.key("r1")),
+    ]
     path = write(tmp_path / "rec.mcap", events)
     got, sampler = samples_of(path, Sampling(sample_at="grid", rate_hz=250.0))
     last = got[-1].gathered
@@ -286,8 +349,10 @@ def test_reestimate_is_the_live_estimator_stale_stop_resets_history(tmp_path: Pa
 
 
 def test_robot_choice_metadata_defaults_and_bad_files(tmp_path: Path) -> None:
-    events = [event(T0 + MS, force(T0, 0, 1.0), FORCE.key("r1")),
-              event(T0 + MS, force(T0, 0, 1.0), FORCE.key("r2"))]
+    events = [
+        event(T0 + MS, force(T0, 0, 1.0), FORCE.key("r1")),
+        event(T0 + MS, force(T0, 0, 1.0), FORCE.key("r2")),
+    ]
     meta = {"config/intention": {"rate_hz": "2.5", "max_input_age_s": "0.25"}}
     path = write(tmp_path / "two.mcap", events, metadata=meta)
     with pytest.raises(RobotChoiceError, match="--robot"):
@@ -319,8 +384,16 @@ def test_cli_estimate_to_csv(tmp_path: Path) -> None:
     path, expected = session_file(tmp_path)
     (tmp_path / "est.yaml").write_text("history_length: 6\n")
     out = tmp_path / "out.csv"
-    args = ["estimate", str(path), "--output", str(out), "--config", str(tmp_path / "est.yaml"),
-            "--max-input-age-s", "0.3"]
+    args = [
+        "estimate",
+        str(path),
+        "--output",
+        str(out),
+        "--config",
+        str(tmp_path / "est.yaml"),
+        "--max-input-age-s",
+        "0.3",
+    ]
     assert main(args) == 0
     with out.open(newline="") as f:
         assert f.readline().rstrip("\n") == OUTPUT_HEADER
@@ -342,8 +415,16 @@ def test_cli_estimate_to_mcap_is_a_valid_recording(tmp_path: Path) -> None:
     path, expected = session_file(tmp_path)
     (tmp_path / "est.yaml").write_text("history_length: 6\n")
     out = tmp_path / "out.mcap"
-    args = ["estimate", str(path), "--output", str(out), "--config", str(tmp_path / "est.yaml"),
-            "--max-input-age-s", "0.3"]
+    args = [
+        "estimate",
+        str(path),
+        "--output",
+        str(out),
+        "--config",
+        str(tmp_path / "est.yaml"),
+        "--max-input-age-s",
+        "0.3",
+    ]
     assert main(args) == 0
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.mcap")]
     with out.open("rb") as stream:
@@ -357,10 +438,16 @@ def test_cli_estimate_to_mcap_is_a_valid_recording(tmp_path: Path) -> None:
             assert json.loads(schema.data)["title"] in {"IntentionEstimate", "MisoperationEpisode"}
         messages = [(c.topic, m) for _s, c, m in reader.iter_messages()]
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
-    estimates = [IntentionEstimate.model_validate_json(m.data)
-                 for t, m in messages if t == ESTIMATE.key("r1")]
-    episodes = [MisoperationEpisode.model_validate_json(m.data)
-                for t, m in messages if t == MISOPERATION.key("r1")]
+    estimates = [
+        IntentionEstimate.model_validate_json(m.data)
+        for t, m in messages
+        if t == ESTIMATE.key("r1")
+    ]
+    episodes = [
+        MisoperationEpisode.model_validate_json(m.data)
+        for t, m in messages
+        if t == MISOPERATION.key("r1")
+    ]
     assert len(estimates) == len(expected)
     for msg, e in zip(estimates, expected, strict=True):
         assert msg.header.stamp_ns == e.sample.now_ns
@@ -384,12 +471,22 @@ def test_cli_refuses_bad_recordings_and_misused_options(
     assert "recover" in capsys.readouterr().err
     assert not (tmp_path / "o.csv").exists()
     (tmp_path / "in.csv").write_text("t,fx,fy,fz,step_length,distance,velocity\n0,1,1,1,300,,0\n")
-    assert main(["estimate", str(tmp_path / "in.csv"), "--output", str(tmp_path / "o.csv"),
-                 "--robot", "r1"]) == 2
+    assert (
+        main(
+            [
+                "estimate",
+                str(tmp_path / "in.csv"),
+                "--output",
+                str(tmp_path / "o.csv"),
+                "--robot",
+                "r1",
+            ]
+        )
+        == 2
+    )
     assert "only for an MCAP input" in capsys.readouterr().err
     assert main(["estimate", str(tmp_path / "in.csv"), "--output", str(tmp_path / "o.mcap")]) == 2
-    assert main(["estimate", str(bad), "--output", str(tmp_path / "o.csv"),
-                 "--rate-hz", "-1"]) == 2
+    assert main(["estimate", str(bad), "--output", str(tmp_path / "o.csv"), "--rate-hz", "-1"]) == 2
 
 
 def test_cli_plot_from_a_recording(tmp_path: Path) -> None:
@@ -402,12 +499,17 @@ def test_cli_plot_from_a_recording(tmp_path: Path) -> None:
 def test_alignment_finds_an_input_the_recorder_heard_after_the_estimate(tmp_path: Path) -> None:
     r = "r1"
     late = force(T0 + 99 * MS, 1, 9.0)  # live used it at 100 ms; the recorder got it at 160 ms
-    events = [event(T0 + 1 * MS, force(T0, 0, -9.0), FORCE.key(r)),
-              event(T0 + 2 * MS, step(T0, 0, 400.0), STEP_LENGTH.key(r)),
-              event(T0 + 3 * MS, obstacle(T0, 0, None), OBSTACLE.key(r)),
-              event(T0 + 101 * MS, estimate(T0 + 100 * MS, 0, (late.header.stamp_ns, T0, T0)),
-                    ESTIMATE.key(r)),
-              event(T0 + 160 * MS, late, FORCE.key(r))]
+    events = [
+        event(T0 + 1 * MS, force(T0, 0, -9.0), FORCE.key(r)),
+        event(T0 + 2 * MS, step(T0, 0, 400.0), STEP_LENGTH.key(r)),
+        event(T0 + 3 * MS, obstacle(T0, 0, None), OBSTACLE.key(r)),
+        event(
+            T0 + 101 * MS,
+            estimate(T0 + 100 * MS, 0, (late.header.stamp_ns, T0, T0)),
+            ESTIMATE.key(r),
+        ),
+        event(T0 + 160 * MS, late, FORCE.key(r)),
+    ]
     path = write(tmp_path / "rec.mcap", events)
     (aligned,), sampler = samples_of(path, Sampling())
     assert aligned.gathered.force_stamp_ns == late.header.stamp_ns

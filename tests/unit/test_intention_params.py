@@ -1,4 +1,4 @@
-"""Estimator parameters: defaults as in the issue, the committed YAML, errors naming fields."""
+"""Estimator parameters: the project's defaults, the committed YAML, errors naming fields."""
 
 from __future__ import annotations
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from services.intention.cli import main
 from tests.unit.test_intention_cli import ROOT, write_input
+from tools.estimate.cli import main
 
 
 @pytest.mark.parametrize("source", ["scenario", "input", "estimate"])

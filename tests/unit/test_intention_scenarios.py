@@ -1,6 +1,6 @@
 """The paper's three scenarios (section 5) on the committed scenario files.
 
-Conclusions asserted, as listed in issue 3:
+Conclusions asserted (the paper's, which this project must reproduce):
 - Scenario 1 (foot slip while operating the arm): with history the estimate never enters
   ``move``; without history it does.
 - Scenario 2 (legs closed while moving): with history it never enters ``operate_arm``;

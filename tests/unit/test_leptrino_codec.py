@@ -1,4 +1,4 @@
-"""Leptrino codec: golden bytes from hardware.md §1.4, framing faults, typed replies, scaling."""
+"""Leptrino codec: golden bytes (docs/sources.md §1.4), framing faults, typed replies, scaling."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from services.leader_sensor import leptrino as lp
 
-# hardware.md §1.4 "Exact wire bytes" (start matches OPENRDC, stop matches KATAYAMA's test).
+# docs/sources.md §1.4 (the start and stop frames are also literals in open-source drivers).
 GOLDEN = {
     lp.Command.PRODUCT_INFO: "10 02 04 FF 2A 00 10 03 D2",
     lp.Command.RATED_VALUES: "10 02 04 FF 2B 00 10 03 D3",
@@ -47,7 +47,7 @@ def test_dle_in_body_is_stuffed_and_excluded_from_bcc() -> None:
     body = lp.encode_data_body((0x1010, 0, 0, 0, 0, 0), status=0)
     wire = lp.encode_frame(body)
     assert b"\x10\x10\x10\x10" in wire
-    assert len(wire) == 25 + 2  # hardware.md §1.5: 25 bytes plus one per DLE in the body
+    assert len(wire) == 25 + 2  # docs/sources.md §1.5: 25 bytes plus one per DLE in the body
     assert wire[-1] == lp.bcc(body)
     assert lp.FrameDecoder().feed(wire) == [lp.Message(body)]
 
@@ -166,7 +166,7 @@ def test_truncated_frame_restarts_on_dle_stx() -> None:
 
 def test_garbage_between_frames_is_counted() -> None:
     dec = lp.FrameDecoder()
-    frames = dec.feed(_stream(b"\xAA\x55\x03", GOOD, b"\x10\x10\x00", GOOD))
+    frames = dec.feed(_stream(b"\xaa\x55\x03", GOOD, b"\x10\x10\x00", GOOD))
     assert frames == [lp.Message(GOOD_BODY)] * 2
     assert dec.stats.garbage_bytes == 6
 
@@ -174,7 +174,7 @@ def test_garbage_between_frames_is_counted() -> None:
 def test_nak_reported_outside_frames_bad_escape_inside() -> None:
     dec = lp.FrameDecoder()
     assert dec.feed(b"\x10\x15") == [lp.Nak()]
-    assert dec.feed(b"\x10\x02\x04\xFF\x10\x15\x00") == []
+    assert dec.feed(b"\x10\x02\x04\xff\x10\x15\x00") == []
     assert dec.stats.naks == 1 and dec.stats.bad_escape == 1
 
 
@@ -187,9 +187,7 @@ def test_length_byte_mismatch_rejected_even_with_good_bcc() -> None:
 
 def test_overlong_body_rejected() -> None:
     dec = lp.FrameDecoder()
-    assert dec.feed(b"\x10\x02" + b"\x01" * 200 + b"\x10\x03\x00" + GOOD) == [
-        lp.Message(GOOD_BODY)
-    ]
+    assert dec.feed(b"\x10\x02" + b"\x01" * 200 + b"\x10\x03\x00" + GOOD) == [lp.Message(GOOD_BODY)]
     assert dec.stats.overlong == 1
 
 

@@ -6,15 +6,14 @@ import pytest
 
 from services.leader_sensor import leptrino as lp
 from services.leader_sensor.session import (
-    Backoff,
     Phase,
     SensorSession,
     SessionParams,
     StartupFailed,
     StreamStalled,
 )
-from services.leader_sensor.sim_sensor import SimSensor
 from services.scenario import Scenario
+from services.sim_leptrino.sensor import SimSensor
 
 MS = 1_000_000
 
@@ -153,10 +152,3 @@ def test_unrelated_replies_are_ignored_not_taken_as_answers() -> None:
     session.receive(lp.encode_rated_values(lp.RatedValues((1.0,) * 3, (1.0,) * 3)), 101 * MS)
     session.receive(lp.encode_data_frame((1, 2, 3, 4, 5, 6)), 101 * MS)
     assert session.phase == Phase.PRODUCT_INFO and session.stats.ignored_frames == 2
-
-
-def test_backoff_doubles_to_cap_and_resets() -> None:
-    b = Backoff(initial_s=0.1, max_s=0.5)
-    assert [b.next_delay() for _ in range(5)] == pytest.approx([0.1, 0.2, 0.4, 0.5, 0.5])
-    b.reset()
-    assert b.next_delay() == pytest.approx(0.1)

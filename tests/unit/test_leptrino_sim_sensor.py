@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from services.leader_sensor import leptrino as lp
-from services.leader_sensor.sim_sensor import ControlError, SimSensor, SimSensorParams
 from services.scenario import Scenario
+from services.sim_leptrino.control import reply_line
+from services.sim_leptrino.sensor import ControlError, SimSensor, SimSensorParams, align_to_start
 
 MS = 1_000_000
 
@@ -152,3 +155,22 @@ def test_hands_off_the_grip_after_each_start() -> None:
     dev.receive(lp.request(lp.Command.START), 600 * MS)  # a reconnected host zeroes again
     again = data_frames(dec, dev.stream(700 * MS))
     assert again and all(f is not None and f.counts[0] == 0 for f in again[:100])
+
+
+def test_align_to_start_plays_the_shared_moment_or_holds_off_the_grip() -> None:
+    dev = SimSensor(scenario())
+    assert align_to_start(dev, start_ns=1_000 * MS, wall_ns=1_250 * MS) == pytest.approx(0.25)
+    assert dev.t_offset_s == pytest.approx(0.25)
+    early = SimSensor(scenario())  # the scenario starts 2 s from now and does not loop
+    assert align_to_start(early, start_ns=3_000 * MS, wall_ns=1_000 * MS) == pytest.approx(-2.0)
+    assert early.t_offset_s == 0.0
+    assert early.scenario.segments[0].label == "not_gripped"
+    assert early.scenario.segments[0].duration_s == pytest.approx(2.0)
+
+
+def test_control_reply_lines_are_json_with_ok() -> None:
+    dev = SimSensor(scenario())
+    good = json.loads(reply_line(dev.control, b"corrupt 3"))
+    assert good["ok"] is True and "frames_sent" in good
+    bad = json.loads(reply_line(dev.control, b"explode"))
+    assert bad["ok"] is False and bad["error"]

@@ -6,6 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from services import supervisor as sv
 from services.gateway import link as lk
 from services.gateway.protocol import PROTOCOL_VERSION
 
@@ -112,8 +113,11 @@ def test_stop_before_any_command() -> None:
 
 
 @settings(deadline=None)
-@given(st.lists(st.tuples(st.sampled_from(["cmd", "late", "tick"]), st.integers(0, 50 * MS)),
-                max_size=60))  # fmt: skip
+@given(
+    st.lists(
+        st.tuples(st.sampled_from(["cmd", "late", "tick"]), st.integers(0, 50 * MS)), max_size=60
+    )
+)
 def test_never_more_than_stale_limit_without_command_or_stop(
     events: list[tuple[str, int]],
 ) -> None:
@@ -149,45 +153,45 @@ def test_next_tick_ns_points_at_the_stop_time() -> None:
 
 
 def test_link_happy_path() -> None:
-    link = lk.Link()
-    assert lk.should_open(link, 0)
-    link = lk.on_opened(link, 0)
-    assert link.phase is lk.Phase.WAITING_FOR_READY and not lk.should_open(link, 0)
+    link = sv.Link()
+    assert sv.should_open(link, 0)
+    link = sv.on_opened(link, 0)
+    assert link.phase is sv.Phase.STARTING and not sv.should_open(link, 0)
     link = lk.on_ready(link, 1_200 * MS, PROTOCOL_VERSION)
-    assert link.phase is lk.Phase.RUNNING and link.failures == 0
-    link = lk.on_telemetry(link, 1_600 * MS)
-    assert lk.on_check(link, 2_100 * MS, P).phase is lk.Phase.RUNNING
-    assert lk.on_check(link, 2_100 * MS + 1, P).phase is lk.Phase.LOST
+    assert link.phase is sv.Phase.RUNNING and link.failures == 0
+    link = sv.on_rx(link, 1_600 * MS)
+    assert lk.on_check(link, 2_100 * MS, P).phase is sv.Phase.RUNNING
+    assert lk.on_check(link, 2_100 * MS + 1, P).phase is sv.Phase.LOST
 
 
 def test_ready_timeout_and_version_mismatch_lose_the_link() -> None:
-    link = lk.on_opened(lk.Link(), 0)
-    assert lk.on_check(link, 3_000 * MS, P).phase is lk.Phase.WAITING_FOR_READY
+    link = sv.on_opened(sv.Link(), 0)
+    assert lk.on_check(link, 3_000 * MS, P).phase is sv.Phase.STARTING
     lost = lk.on_check(link, 3_000 * MS + 1, P)
-    assert lost.phase is lk.Phase.LOST and "READY" in lost.reason
+    assert lost.phase is sv.Phase.LOST and "READY" in lost.reason
     bad = lk.on_ready(link, 10, PROTOCOL_VERSION + 1)
-    assert bad.phase is lk.Phase.LOST and "protocol" in bad.reason
+    assert bad.phase is sv.Phase.LOST and "protocol" in bad.reason
 
 
 def test_exponential_backoff_capped_and_reset_by_ready() -> None:
-    link, now, delays = lk.Link(), 0, []
+    link, now, delays = sv.Link(), 0, []
     for _ in range(7):
-        link = lk.on_open_failed(link, now, P, "no such port")
+        link = sv.on_open_failed(link, now, P.backoff, "no such port")
         delays.append((link.retry_at_ns - now) / 1e9)
-        assert not lk.should_open(link, link.retry_at_ns - 1)
+        assert not sv.should_open(link, link.retry_at_ns - 1)
         now = link.retry_at_ns
-        assert lk.should_open(link, now)
+        assert sv.should_open(link, now)
     assert delays == [0.5, 1.0, 2.0, 4.0, 8.0, 8.0, 8.0]
-    link = lk.on_ready(lk.on_opened(link, now), now, PROTOCOL_VERSION)
-    link = lk.on_closed(lk.on_io_error(link, now, "EIO"), now, P)
-    assert link.phase is lk.Phase.RECONNECTING and link.retry_at_ns - now == 500 * MS
+    link = lk.on_ready(sv.on_opened(link, now), now, PROTOCOL_VERSION)
+    link = sv.on_closed(sv.on_lost(link, now, "EIO"), now, P.backoff)
+    assert link.phase is sv.Phase.RECONNECTING and link.retry_at_ns - now == 500 * MS
     assert link.reconnects == 1
 
 
 def test_io_error_only_counts_once() -> None:
-    link = lk.on_ready(lk.on_opened(lk.Link(), 0), 0, PROTOCOL_VERSION)
-    link = lk.on_io_error(link, 1, "a")
-    assert lk.on_io_error(link, 2, "b") == link
+    link = lk.on_ready(sv.on_opened(sv.Link(), 0), 0, PROTOCOL_VERSION)
+    link = sv.on_lost(link, 1, "a")
+    assert sv.on_lost(link, 2, "b") == link
 
 
 def test_bad_params_rejected() -> None:

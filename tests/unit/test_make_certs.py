@@ -30,8 +30,11 @@ as_root = pytest.mark.skipif(os.geteuid() != 0, reason="--for-containers chowns:
 def make_certs(out: Path, *args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [str(MAKE_CERTS), "--out", str(out), *args],
-        capture_output=True, text=True, timeout=60, check=False,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
 
 
 def mode(path: Path) -> int:
@@ -41,18 +44,31 @@ def mode(path: Path) -> int:
 def usages(cert: Path) -> set[str]:
     shown = subprocess.run(
         ["openssl", "x509", "-noout", "-ext", "extendedKeyUsage", "-in", str(cert)],
-        capture_output=True, text=True, timeout=30, check=True,
-    ).stdout  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=30,
+        check=True,
+    ).stdout
     # "X509v3 Extended Key Usage: \n    TLS Web Server Authentication, TLS Web Client ..."
     return {u.strip() for u in shown.splitlines()[1].split(",")}
 
 
 def verifies_for(out: Path, identity: str, purpose: str) -> bool:
     done = subprocess.run(
-        ["openssl", "verify", "-CAfile", str(out / "ca" / "ca.crt"), "-purpose", purpose,
-         str(out / identity / "cert.pem")],
-        capture_output=True, text=True, timeout=30, check=False,
-    )  # fmt: skip
+        [
+            "openssl",
+            "verify",
+            "-CAfile",
+            str(out / "ca" / "ca.crt"),
+            "-purpose",
+            purpose,
+            str(out / identity / "cert.pem"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        check=False,
+    )
     return done.returncode == 0
 
 
@@ -156,10 +172,22 @@ def test_for_containers_without_root_fails_before_writing(tmp_path: Path) -> Non
     """The check itself: as root, drop to nobody (setpriv) to be the unprivileged operator."""
     out = tmp_path / "certs"
     done = subprocess.run(
-        ["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups",
-         str(MAKE_CERTS), "--out", str(out), "--for-containers", "gateway"],
-        capture_output=True, text=True, timeout=60, check=False,
-    )  # fmt: skip
+        [
+            "setpriv",
+            "--reuid=65534",
+            "--regid=65534",
+            "--clear-groups",
+            str(MAKE_CERTS),
+            "--out",
+            str(out),
+            "--for-containers",
+            "gateway",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
     assert done.returncode == 2, done.stderr
     assert "run it as root" in done.stderr
     assert not out.exists()

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from services.recorder.check import (
+from mcapkit.check import (
     NothingToRecoverError,
     NotMcapError,
     OutputExistsError,
@@ -17,7 +17,7 @@ from services.recorder.check import (
     check,
     recover,
 )
-from services.recorder.sink import McapSink, SchemaSpec, SinkParams
+from mcapkit.sink import McapSink, SchemaSpec, SinkParams
 
 T0_NS = 1_767_225_600_000_000_000
 KEYS = ("lfr/r1/leader/force", "lfr/r1/follower/ranges")
@@ -29,9 +29,14 @@ def _record(directory: Path, count: int = 600, chunk_size_bytes: int = 4096) -> 
     for seq in range(count):
         key = KEYS[seq % 2]
         payload = json.dumps({"header": {"seq": seq}, "value": seq * 0.5}).encode()
-        sink.write(key, payload, log_time_ns=T0_NS + seq * 1_000_000,
-                   publish_time_ns=T0_NS + seq, sequence=seq,
-                   schema=SchemaSpec(key.rsplit("/", 1)[1], '{"type": "object"}'))
+        sink.write(
+            key,
+            payload,
+            log_time_ns=T0_NS + seq * 1_000_000,
+            publish_time_ns=T0_NS + seq,
+            sequence=seq,
+            schema=SchemaSpec(key.rsplit("/", 1)[1], '{"type": "object"}'),
+        )
     sink.close()
     [path] = sink.stats.files
     return path
@@ -53,8 +58,12 @@ def _expected_counts(path: Path) -> list[tuple[int, int]]:
     ends, total = [], 0
     for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
         with path.open("rb") as stream:
-            in_chunk = sum(1 for _ in make_reader(stream).iter_messages(
-                starting_at=index.message_start_time, ending_at=index.message_end_time))
+            in_chunk = sum(
+                1
+                for _ in make_reader(stream).iter_messages(
+                    starting_at=index.message_start_time, ending_at=index.message_end_time
+                )
+            )
         total += in_chunk
         ends.append((index.chunk_start_offset + index.chunk_length, total))
     return ends
@@ -80,8 +89,14 @@ def test_every_truncation_gives_back_exactly_the_complete_chunks(tmp_path: Path)
     original = _messages(path)
     chunk_ends = _expected_counts(path)
     assert len(chunk_ends) >= 5
-    cuts = sorted({*range(0, len(data), 97), *(end for end, _ in chunk_ends),
-                   *(end - 1 for end, _ in chunk_ends), len(data) - 1})
+    cuts = sorted(
+        {
+            *range(0, len(data), 97),
+            *(end for end, _ in chunk_ends),
+            *(end - 1 for end, _ in chunk_ends),
+            len(data) - 1,
+        }
+    )
     for cut in cuts:
         cut_path = tmp_path / f"cut{cut}.mcap"
         cut_path.write_bytes(data[:cut])

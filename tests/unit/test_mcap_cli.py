@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from services.recorder.check import check
-from services.recorder.cli import register
-from services.recorder.sink import McapSink, SchemaSpec, SinkParams
+from mcapkit.check import check
+from mcapkit.sink import McapSink, SchemaSpec, SinkParams
+from tools.recordings import register
 
 T0_NS = 1_767_225_600_000_000_000
 
@@ -23,16 +23,29 @@ def _run(argv: list[str]) -> int:
 
 
 def _recording(tmp_path: Path) -> Path:
-    sink = McapSink(SinkParams(directory=tmp_path, chunk_size_bytes=2048),
-                    {"lfr": {"profile": "sim"}})
+    sink = McapSink(
+        SinkParams(directory=tmp_path, chunk_size_bytes=2048), {"lfr": {"profile": "sim"}}
+    )
     for i in range(400):  # 4 s: force at 100 Hz, estimates at 5 Hz
         t_ns = T0_NS + i * 10_000_000
         body = json.dumps({"header": {"seq": i}}).encode()
-        sink.write("lfr/r1/leader/force", body, log_time_ns=t_ns, publish_time_ns=t_ns,
-                   sequence=i, schema=SchemaSpec("ForceSample", "{}"))
+        sink.write(
+            "lfr/r1/leader/force",
+            body,
+            log_time_ns=t_ns,
+            publish_time_ns=t_ns,
+            sequence=i,
+            schema=SchemaSpec("ForceSample", "{}"),
+        )
         if i % 20 == 0:
-            sink.write("lfr/r1/intention/estimate", body, log_time_ns=t_ns, publish_time_ns=t_ns,
-                       sequence=i // 20, schema=SchemaSpec("IntentionEstimate", "{}"))
+            sink.write(
+                "lfr/r1/intention/estimate",
+                body,
+                log_time_ns=t_ns,
+                publish_time_ns=t_ns,
+                sequence=i // 20,
+                schema=SchemaSpec("IntentionEstimate", "{}"),
+            )
     sink.close()
     return sink.stats.files[0]
 

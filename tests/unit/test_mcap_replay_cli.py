@@ -7,9 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from services.recorder.sink import McapSink, SinkParams
-from services.replay.cli import progress_bar, register, settings_from_args
-from services.replay.service import Progress
+from mcapkit.sink import McapSink, SinkParams
+from services.replay.cli import register, settings_from_args
 
 T0_NS = 1_767_225_600_000_000_000
 
@@ -22,8 +21,23 @@ def _parser() -> argparse.ArgumentParser:
 
 def test_arguments_land_in_the_settings(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setenv("LFR_CONFIG_DIR", str(tmp_path))
-    args = _parser().parse_args(["replay", "x.mcap", "--rate", "max", "--loop", "--start", "2.5",
-                                 "--duration", "10", "--keys", "lfr/*/leader/**", "--robot", "r2"])
+    args = _parser().parse_args(
+        [
+            "replay",
+            "x.mcap",
+            "--rate",
+            "max",
+            "--loop",
+            "--start",
+            "2.5",
+            "--duration",
+            "10",
+            "--keys",
+            "lfr/*/leader/**",
+            "--robot",
+            "r2",
+        ]
+    )
     settings = settings_from_args(args)
     assert (settings.file, settings.rate, settings.loop) == (Path("x.mcap"), None, True)
     assert (settings.start_s, settings.duration_s) == (2.5, 10.0)
@@ -42,19 +56,11 @@ def test_bad_files_and_arguments_exit_2(tmp_path: Path, monkeypatch, capsys) -> 
     crashed.write_bytes(good.read_bytes()[:40])
     cases = [
         ([str(tmp_path / "missing.mcap")], "missing.mcap"),
-        ([str(crashed)], "--recover"),
-        ([str(good), "--robot", "Bad/Id"], "target_robot_id"),
+        ([str(crashed)], "nothing to recover"),  # 40 bytes: not one complete message
+        ([str(good), "--robot", "Bad/Id"], "--robot Bad/Id: not allowed"),
         ([str(good), "--keys", "lfr//x"], "empty chunk"),
     ]
     for argv, expected in cases:
         args = _parser().parse_args(["replay", *argv])
         assert args.func(args) == 2, argv
         assert expected in capsys.readouterr().err, argv
-
-
-def test_progress_bar() -> None:
-    half = progress_bar(Progress(sent=120, offset_ns=5_000_000_000, period_ns=10_000_000_000,
-                                 iteration=0), width=10)
-    assert half == "[#####-----]  50.0%  5.0/10.0 s  120 msgs"
-    looped = progress_bar(Progress(1, 20, 10, 2), width=4)
-    assert looped.startswith("[####] 100.0%") and looped.endswith("loop 3")

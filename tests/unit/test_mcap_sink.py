@@ -9,8 +9,8 @@ import pytest
 from mcap.reader import make_reader
 from pydantic import ValidationError
 
-from services.recorder.check import check
-from services.recorder.sink import (
+from mcapkit.check import check
+from mcapkit.sink import (
     InvalidMessageError,
     McapSink,
     SchemaConflictError,
@@ -73,8 +73,11 @@ def test_round_trip_keeps_channels_schemas_times_sequence_and_metadata(tmp_path:
     schema, channel = seen["lfr/r1/leader/force"]
     assert channel.message_encoding == "json"
     assert schema is not None
-    assert (schema.name, schema.encoding, schema.data) == ("ForceSample", "jsonschema",
-                                                          FORCE.text.encode())
+    assert (schema.name, schema.encoding, schema.data) == (
+        "ForceSample",
+        "jsonschema",
+        FORCE.text.encode(),
+    )
     assert seen["lfr/r1/other"][0] is None  # schemaless JSON: schema id 0
     assert found_metadata == metadata
     force = [m for m in _messages(path) if m[0] == "lfr/r1/leader/force"]
@@ -193,12 +196,14 @@ def test_sequence_wraps_to_the_uint32_mcap_field(tmp_path: Path) -> None:
 
 def test_errors(tmp_path: Path) -> None:
     sink = McapSink(SinkParams(directory=tmp_path))
-    sink.write("lfr/r1/k", b"{}", log_time_ns=T0_NS, publish_time_ns=T0_NS, sequence=0,
-               schema=FORCE)
+    sink.write(
+        "lfr/r1/k", b"{}", log_time_ns=T0_NS, publish_time_ns=T0_NS, sequence=0, schema=FORCE
+    )
     changed = SchemaSpec("ForceSample", "{}")
     with pytest.raises(SchemaConflictError):
-        sink.write("lfr/r1/j", b"{}", log_time_ns=T0_NS, publish_time_ns=T0_NS, sequence=0,
-                   schema=changed)
+        sink.write(
+            "lfr/r1/j", b"{}", log_time_ns=T0_NS, publish_time_ns=T0_NS, sequence=0, schema=changed
+        )
     with pytest.raises(InvalidMessageError):
         sink.write("lfr/r1/k", b"{}", log_time_ns=-1, publish_time_ns=T0_NS, sequence=0)
     sink.close()

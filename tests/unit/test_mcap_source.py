@@ -12,18 +12,22 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from services.recorder.sink import McapSink, SchemaSpec, SinkParams
+from mcapkit.reader import NotIndexedError
+from mcapkit.sink import McapSink, SchemaSpec, SinkParams
 from services.replay.source import (
     BadPatternError,
     BadSelectionError,
-    NotIndexedError,
     Pacing,
     RecordedMessage,
     Selection,
+    StartPastEndError,
+    absolute_pattern,
     iter_recording,
     key_matches,
+    recorded_keys,
     rewrite_robot,
     schedule,
+    stamp_shift_ns,
     window,
 )
 
@@ -65,12 +69,24 @@ def _recording(tmp_path: Path) -> Path:
     force, step = SchemaSpec("ForceSample", "{}"), SchemaSpec("StepLength", "{}")
     for i in range(200):
         t_ns = T0_NS + i * 10_000_000
-        sink.write(FORCE_KEY, json.dumps({"i": i}).encode(), log_time_ns=t_ns,
-                   publish_time_ns=t_ns - 1, sequence=i, schema=force)
+        sink.write(
+            FORCE_KEY,
+            json.dumps({"i": i}).encode(),
+            log_time_ns=t_ns,
+            publish_time_ns=t_ns - 1,
+            sequence=i,
+            schema=force,
+        )
         if i % 10 == 5:
             # Step lengths arrive late: log time 3 ms before the force sample just written.
-            sink.write(STEP_KEY, json.dumps({"i": i}).encode(), log_time_ns=t_ns - 3_000_000,
-                       publish_time_ns=t_ns - 4_000_000, sequence=i // 10, schema=step)
+            sink.write(
+                STEP_KEY,
+                json.dumps({"i": i}).encode(),
+                log_time_ns=t_ns - 3_000_000,
+                publish_time_ns=t_ns - 4_000_000,
+                sequence=i // 10,
+                schema=step,
+            )
     sink.close()
     return sink.stats.files[0]
 
@@ -93,8 +109,12 @@ def test_everything_in_log_time_order_with_schema_names(tmp_path: Path) -> None:
 
 def test_patterns_window_and_robot(tmp_path: Path) -> None:
     path = _recording(tmp_path)
-    selection = Selection(patterns=("lfr/*/leader/step_length",), start_offset_ns=500_000_000,
-                          duration_ns=1_000_000_000, robot_id="r2")
+    selection = Selection(
+        patterns=("lfr/*/leader/step_length",),
+        start_offset_ns=500_000_000,
+        duration_ns=1_000_000_000,
+        robot_id="r2",
+    )
     messages = _read(path, selection)
     assert {m.key for m in messages} == {"lfr/r2/leader/step_length"}
     # Step lengths at 47, 147, … ms: the window [500 ms, 1500 ms) holds 547 … 1447.
@@ -115,6 +135,30 @@ def test_window_clips_at_the_end_of_the_recording(tmp_path: Path) -> None:
     assert len(_read(path, selection)) == 11  # force at 1.90 … 1.99 s, step length at 1.947 s
 
 
+def test_a_start_past_the_last_message_is_refused_with_the_length(tmp_path: Path) -> None:
+    path = _recording(tmp_path)
+    with path.open("rb") as stream:
+        assert window(stream, Selection(start_offset_ns=1_990_000_000)).period_ns == 1
+        with pytest.raises(StartPastEndError) as refused:
+            window(stream, Selection(start_offset_ns=2_000_000_000))
+        assert refused.value.length_s == pytest.approx(1.99)
+        assert recorded_keys(stream) == (FORCE_KEY, STEP_KEY)
+
+
+def test_relative_patterns_are_under_any_robot() -> None:
+    assert absolute_pattern("leader/force") == "lfr/*/leader/force"
+    assert absolute_pattern("lfr/r1/leader/**") == "lfr/r1/leader/**"
+    assert absolute_pattern("**") == "**"
+    selection = Selection(patterns=("leader/*",))
+    assert selection.patterns == ("lfr/*/leader/*",)
+    assert selection.wants(FORCE_KEY) and not selection.wants("lfr/r1/follower/state")
+
+
+def test_one_stamp_shift_per_run_growing_one_period_per_loop_pass() -> None:
+    assert stamp_shift_ns(5_000, 0, 2_000) == 5_000
+    assert stamp_shift_ns(5_000, 3, 2_000) == 11_000
+
+
 def test_an_unindexed_recording_is_refused(tmp_path: Path) -> None:
     data = _recording(tmp_path).read_bytes()
     cut = tmp_path / "cut.mcap"
@@ -125,8 +169,10 @@ def test_an_unindexed_recording_is_refused(tmp_path: Path) -> None:
 
 def _library_order(path: Path) -> list[tuple[str, int, bytes]]:
     with path.open("rb") as stream:
-        return [(c.topic, m.log_time, m.data)
-                for _s, c, m in make_reader(stream).iter_messages(log_time_order=True)]
+        return [
+            (c.topic, m.log_time, m.data)
+            for _s, c, m in make_reader(stream).iter_messages(log_time_order=True)
+        ]
 
 
 def test_order_matches_the_mcap_reader_on_sink_files_and_on_overlapping_chunks(
@@ -144,7 +190,7 @@ def test_order_matches_the_mcap_reader_on_sink_files_and_on_overlapping_chunks(
         for i in range(300):
             t_ns = T0_NS + (i % 2) * 7_000_000 + (i // 2) * 1_000_000  # two streams, 7 ms apart
             writer.add_message(channel, log_time=t_ns, data=b'{"i": %d}' % i, publish_time=t_ns)
-        writer.finish()  # type: ignore[no-untyped-call]
+        writer.finish()
     ours = [(m.key, m.log_time_ns, m.payload) for m in _read(overlapping, Selection())]
     assert ours == _library_order(overlapping)
     assert [t for _k, t, _p in ours] == sorted(t for _k, t, _p in ours)
@@ -170,6 +216,12 @@ def test_schedule_loops_one_period_apart_and_stops_without_loop() -> None:
     looped = schedule(lambda: batch, Pacing(rate=1.0, loop=True), period_ns=1000)
     first_seven = [next(looped) for _ in range(7)]
     assert [(s.due_ns, s.iteration) for s in first_seven] == [
-        (0, 0), (400, 0), (900, 0), (1000, 1), (1400, 1), (1900, 1), (2000, 2)
+        (0, 0),
+        (400, 0),
+        (900, 0),
+        (1000, 1),
+        (1400, 1),
+        (1900, 1),
+        (2000, 2),
     ]
     assert list(schedule(lambda: [], Pacing(loop=True), period_ns=1000)) == []

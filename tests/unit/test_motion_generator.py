@@ -134,8 +134,9 @@ def test_move_respects_speed_limit() -> None:
 def test_move_holds_arm_and_lift_ramping_them_down() -> None:
     state, _ = run("operate_arm", (10.0, 0.0, 10.0), 3.0, outriggers_deployed=True)
     assert state.arm_mps > 0 and state.lift_mps > 0
-    _, out = run("move", (0.0, 0.0, 0.0), 1.0, state=state, start_ns=3 * NS,
-                 outriggers_deployed=False)
+    _, out = run(
+        "move", (0.0, 0.0, 0.0), 1.0, state=state, start_ns=3 * NS, outriggers_deployed=False
+    )
     for a, b in itertools.pairwise(out):
         assert abs(b.arm_mps - a.arm_mps) <= P.arm_accel_mps2 * 0.02 + 1e-12
     assert out[-1].arm_mps == 0.0 and out[-1].lift_mps == 0.0
@@ -190,8 +191,15 @@ def test_ttc_below_threshold_stops_fully_with_emergency_braking() -> None:
     state, _ = run("move", (20.0, 4.0, 0.0), 3.0)
     assert state.forward_mps > 0.2
     closing = [SensorObstacle("front", 0.5, 1.0)]  # TTC 0.5 s < 1.0 s
-    _, out = run("avoid_during_movement", (20.0, 4.0, 0.0), 1.0, state=state,
-                 start_ns=3 * NS, risk=0.3, obstacles=closing)
+    _, out = run(
+        "avoid_during_movement",
+        (20.0, 4.0, 0.0),
+        1.0,
+        state=state,
+        start_ns=3 * NS,
+        risk=0.3,
+        obstacles=closing,
+    )
     assert out[0].ttc_stop and out[0].emergency
     assert out[0].min_ttc_s == pytest.approx(0.5)
     drop = state.forward_mps - out[0].forward_mps
@@ -224,8 +232,9 @@ def test_operate_arm_waits_for_reported_deployment() -> None:
     assert all(sp.arm_mps == 0.0 for sp in out)
     assert out[-1].arm_interlocked
     assert out[-1].lift_mps > 0.0  # the lift is not interlocked
-    _, out = run("operate_arm", (10.0, 0.0, 10.0), 2.0, state=state, start_ns=NS,
-                 outriggers_deployed=True)
+    _, out = run(
+        "operate_arm", (10.0, 0.0, 10.0), 2.0, state=state, start_ns=NS, outriggers_deployed=True
+    )
     assert out[-1].arm_mps == pytest.approx(P.arm_gain_mps_per_n * 8.0)
     assert not out[-1].arm_interlocked
 
@@ -239,8 +248,14 @@ def test_operate_arm_without_report_waits_for_travel_time() -> None:
 
 def test_operate_arm_keeps_wheels_still_and_maps_fz_to_lift() -> None:
     state, _ = run("move", (20.0, 0.0, 0.0), 2.0)
-    _, out = run("operate_arm", (-10.0, 4.0, -12.0), 3.0, state=state, start_ns=2 * NS,
-                 outriggers_deployed=True)
+    _, out = run(
+        "operate_arm",
+        (-10.0, 4.0, -12.0),
+        3.0,
+        state=state,
+        start_ns=2 * NS,
+        outriggers_deployed=True,
+    )
     for a, b in itertools.pairwise(out):
         assert abs(b.forward_mps - a.forward_mps) <= P.forward_accel_mps2 * 0.02 + 1e-12
     assert out[-1].left_mps == 0.0 and out[-1].right_mps == 0.0
@@ -259,13 +274,15 @@ def test_moving_after_arm_waits_for_retraction() -> None:
 
 
 def test_avoid_during_arm_operation_allows_only_retraction() -> None:
-    _, ext = run("avoid_during_arm_operation", (10.0, 5.0, 10.0), 2.0, risk=0.5,
-                 outriggers_deployed=True)
+    _, ext = run(
+        "avoid_during_arm_operation", (10.0, 5.0, 10.0), 2.0, risk=0.5, outriggers_deployed=True
+    )
     assert all(sp.arm_mps <= 0.0 and sp.lift_mps == 0.0 for sp in ext)
     assert all(sp.left_mps == 0.0 and sp.right_mps == 0.0 for sp in ext)
     assert ext[-1].outrigger == "deploy"
-    _, ret = run("avoid_during_arm_operation", (-10.0, 0.0, 0.0), 2.0, risk=0.5,
-                 outriggers_deployed=True)
+    _, ret = run(
+        "avoid_during_arm_operation", (-10.0, 0.0, 0.0), 2.0, risk=0.5, outriggers_deployed=True
+    )
     assert ret[-1].arm_mps < 0.0
 
 
@@ -281,8 +298,9 @@ def test_stale_estimate_stops_everything() -> None:
     state, moving = run("move", (20.0, 0.0, 0.0), 2.0)
     assert moving[-1].forward_mps > 0.2
     frozen = 2 * NS - PERIOD_NS
-    _, out = run("move", (20.0, 0.0, 0.0), 1.0, state=state, start_ns=2 * NS,
-                 estimate_stamp_ns=frozen)
+    _, out = run(
+        "move", (20.0, 0.0, 0.0), 1.0, state=state, start_ns=2 * NS, estimate_stamp_ns=frozen
+    )
     max_age_steps = int(P.estimate_max_age_s * 50)
     assert not out[max_age_steps - 2].estimate_stale
     stale = [sp for sp in out if sp.estimate_stale]
@@ -328,19 +346,20 @@ def test_deadline_follows_params() -> None:
 
 
 def test_long_gap_between_steps_does_not_jump() -> None:
-    state, _ = step(GeneratorState(), EstimateView("move", -1, 0), ForceView(20, 0, 0, 0),
-                    clear(0), 0, P)
+    state, _ = step(
+        GeneratorState(), EstimateView("move", -1, 0), ForceView(20, 0, 0, 0), clear(0), 0, P
+    )
     later = 5 * NS
-    _, sp = step(state, EstimateView("move", -1, later), ForceView(20, 0, 0, later),
-                 clear(later), later, P)
+    _, sp = step(
+        state, EstimateView("move", -1, later), ForceView(20, 0, 0, later), clear(later), later, P
+    )
     assert sp.forward_mps == pytest.approx(P.forward_accel_mps2 * P.max_step_s)
 
 
 @given(
     behaviors=st.lists(
         st.sampled_from(
-            ["move", "avoid_during_movement", "operate_arm", "avoid_during_arm_operation",
-             "stop"]
+            ["move", "avoid_during_movement", "operate_arm", "avoid_during_arm_operation", "stop"]
         ),
         min_size=1,
         max_size=60,
@@ -356,8 +375,9 @@ def test_limits_hold_for_any_behavior_sequence(
     prev = state
     for k, b in enumerate(behaviors):
         now = k * PERIOD_NS
-        state, sp = step(state, EstimateView(b, 0.5, now), ForceView(fx, fy, fz, now),
-                         clear(now), now, P)
+        state, sp = step(
+            state, EstimateView(b, 0.5, now), ForceView(fx, fy, fz, now), clear(now), now, P
+        )
         assert abs(sp.forward_mps) <= P.max_forward_mps + 1e-12
         assert abs(sp.turn_radps) <= P.max_turn_radps + 1e-12
         assert max(abs(sp.left_mps), abs(sp.right_mps)) <= P.max_wheel_speed_mps + 1e-12
@@ -375,11 +395,13 @@ def test_limits_hold_for_any_behavior_sequence(
 
 def test_wheels_wait_while_the_follower_still_reports_outriggers_down() -> None:
     state, _ = run("operate_arm", (0.0, 0.0, 0.0), 2.0, outriggers_deployed=True)
-    _, out = run("move", (10.0, 0.0, 0.0), 3.0, state=state, start_ns=2 * NS,
-                 outriggers_deployed=True)
+    _, out = run(
+        "move", (10.0, 0.0, 0.0), 3.0, state=state, start_ns=2 * NS, outriggers_deployed=True
+    )
     assert all(sp.forward_mps == 0.0 and sp.wheels_interlocked for sp in out[1:])
-    _, out = run("move", (10.0, 0.0, 0.0), 3.0, state=state, start_ns=2 * NS,
-                 outriggers_deployed=False)
+    _, out = run(
+        "move", (10.0, 0.0, 0.0), 3.0, state=state, start_ns=2 * NS, outriggers_deployed=False
+    )
     assert out[-1].forward_mps > 0.0
 
 

@@ -14,8 +14,12 @@ P = ob.ObstacleParams()
 OK = (0, 0, 0, 0)
 
 
-def run(ranges: list[tuple[int, int, int, int]], period_ms: int = 20, start_ms: int = 0,
-        statuses: tuple[int, int, int, int] = OK):  # fmt: skip
+def run(
+    ranges: list[tuple[int, int, int, int]],
+    period_ms: int = 20,
+    start_ms: int = 0,
+    statuses: tuple[int, int, int, int] = OK,
+):
     tracker = ob.ObstacleTracker()
     out: tuple[ob.SensorEstimate, ...] = ()
     for i, r in enumerate(ranges):
@@ -35,8 +39,9 @@ def test_first_sample_has_zero_velocity() -> None:
     assert all(e.approach_velocity_mps == 0.0 for e in out)
 
 
-@pytest.mark.parametrize(("range_mm", "status"), [(8190, 0), (8191, 0), (65535, 0), (300, 2),
-                                                  (3, 4), (300, 255)])  # fmt: skip
+@pytest.mark.parametrize(
+    ("range_mm", "status"), [(8190, 0), (8191, 0), (65535, 0), (300, 2), (3, 4), (300, 255)]
+)
 def test_out_of_range_or_bad_status_is_no_obstacle(range_mm: int, status: int) -> None:
     tracker = ob.ObstacleTracker()
     tracker, _ = ob.update(tracker, (1000,) * 4, OK, 0, P)
@@ -129,8 +134,10 @@ def test_wrong_shape_raises() -> None:
 
 
 @settings(deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 65535), st.integers(0, 255)), min_size=1, max_size=60),
-       st.integers(1, 200))  # fmt: skip
+@given(
+    st.lists(st.tuples(st.integers(0, 65535), st.integers(0, 255)), min_size=1, max_size=60),
+    st.integers(1, 200),
+)
 def test_never_a_distance_for_invalid_and_history_bounded(
     readings: list[tuple[int, int]], period_ms: int
 ) -> None:

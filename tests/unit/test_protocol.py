@@ -282,15 +282,29 @@ u16 = st.integers(0, 0xFFFF)
 u8 = st.integers(0, 0xFF)
 
 motion_frames = st.builds(
-    p.MotionFrame, f32, f32, f32, f32, st.sampled_from(p.Outrigger),
-    st.sampled_from([p.CommandFlags.NONE, p.CommandFlags.EMERGENCY_STOP,
-                     p.CommandFlags.CLEAR_FAULTS]),
-)  # fmt: skip
+    p.MotionFrame,
+    f32,
+    f32,
+    f32,
+    f32,
+    st.sampled_from(p.Outrigger),
+    st.sampled_from(
+        [p.CommandFlags.NONE, p.CommandFlags.EMERGENCY_STOP, p.CommandFlags.CLEAR_FAULTS]
+    ),
+)
 telemetry_frames = st.builds(
-    p.TelemetryFrame, st.tuples(u16, u16, u16, u16), st.tuples(u8, u8, u8, u8), f32, f32,
-    f32, f32, st.sampled_from(p.OutriggerState), st.integers(0, 0x1FF).map(p.Fault),
-    st.integers(0, 0xFFFF_FFFF), u16,
-)  # fmt: skip
+    p.TelemetryFrame,
+    st.tuples(u16, u16, u16, u16),
+    st.tuples(u8, u8, u8, u8),
+    f32,
+    f32,
+    f32,
+    f32,
+    st.sampled_from(p.OutriggerState),
+    st.integers(0, 0x1FF).map(p.Fault),
+    st.integers(0, 0xFFFF_FFFF),
+    u16,
+)
 frames = st.one_of(
     motion_frames,
     telemetry_frames,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from services.replay.source import restamp
+from mcapkit.restamp import restamp
 
 
 def test_header_and_named_stamps_move_together_and_nothing_else_does():

@@ -22,8 +22,9 @@ P = RobotParams()
 ORIGIN = Pose2D(0.0, 0.0, 0.0)
 
 
-def drive(targets: ActuatorTargets, seconds: float, state: RobotState | None = None,
-          dt_s: float = 0.01) -> RobotState:
+def drive(
+    targets: ActuatorTargets, seconds: float, state: RobotState | None = None, dt_s: float = 0.01
+) -> RobotState:
     state = state or RobotState(ORIGIN)
     for _ in range(round(seconds / dt_s)):
         state = step_robot(state, targets, dt_s, P)
@@ -57,7 +58,9 @@ def test_spin_in_place_turns_by_w_t() -> None:
 
 
 @given(
-    left=st.floats(-0.5, 0.5), right=st.floats(-0.5, 0.5), dt=st.floats(0.001, 0.5),
+    left=st.floats(-0.5, 0.5),
+    right=st.floats(-0.5, 0.5),
+    dt=st.floats(0.001, 0.5),
 )
 def test_exact_arc_matches_many_small_steps(left: float, right: float, dt: float) -> None:
     one = integrate_pose(ORIGIN, left, right, 0.2, dt)
@@ -67,7 +70,8 @@ def test_exact_arc_matches_many_small_steps(left: float, right: float, dt: float
     assert one.x_m == pytest.approx(many.x_m, abs=1e-9)
     assert one.y_m == pytest.approx(many.y_m, abs=1e-9)
     assert math.remainder(one.heading_rad - many.heading_rad, math.tau) == pytest.approx(
-        0.0, abs=1e-9)
+        0.0, abs=1e-9
+    )
 
 
 def test_quarter_circle_about_the_left_wheel() -> None:
@@ -111,7 +115,11 @@ def test_hard_stop_zeroes_at_once_and_freezes_outriggers() -> None:
     assert s.outrigger == "moving" and s.left_mps > 0.29
     stopped = step_robot(s, ActuatorTargets(0.3, 0.3, 0.02, 0.02), 0.0, P, hard_stop=True)
     assert (stopped.left_mps, stopped.right_mps, stopped.lift_mps, stopped.arm_mps) == (
-        0.0, 0.0, 0.0, 0.0)
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    )
     assert stopped.pose == s.pose
     later = drive(ActuatorTargets(), 2.0, stopped)
     assert later.outrigger_fraction == pytest.approx(s.outrigger_fraction)

@@ -44,8 +44,13 @@ def run_session(
     behavior_of: Callable[[str, gen.ObstaclesView | None], str] | None = None,
 ) -> Trace:
     world = scenario.world or World()
-    sim = Simulator(world, SimParams(), np.random.default_rng(1), start_ns=0,
-                    period_s=scenario.duration_s if scenario.loop else None)
+    sim = Simulator(
+        world,
+        SimParams(),
+        np.random.default_rng(1),
+        start_ns=0,
+        period_s=scenario.duration_s if scenario.loop else None,
+    )
     params = gen.MotionParams()
     decoder, tracker, state = Decoder(), ob.ObstacleTracker(), gen.GeneratorState()
     obstacles: gen.ObstaclesView | None = None
@@ -57,27 +62,48 @@ def run_session(
         for d in decoder.feed(sim.advance(rx, now)):
             if isinstance(d.frame, TelemetryFrame):
                 t = d.frame
-                tracker, est = ob.update(tracker, t.ranges_mm, t.range_status, t.uptime_ms,
-                                         ob.ObstacleParams())
-                obstacles = gen.ObstaclesView(tuple(
-                    gen.SensorObstacle(e.position, e.distance_m, e.approach_velocity_mps)  # type: ignore[arg-type]
-                    for e in est), now)
+                tracker, est = ob.update(
+                    tracker, t.ranges_mm, t.range_status, t.uptime_ms, ob.ObstacleParams()
+                )
+                obstacles = gen.ObstaclesView(
+                    tuple(
+                        gen.SensorObstacle(e.position, e.distance_m, e.approach_velocity_mps)  # type: ignore[arg-type]
+                        for e in est
+                    ),
+                    now,
+                )
                 deployed = t.outrigger == 2
         rx = b""
         trace.truths.append(sim.truth(now))
         if k % 2:
             continue
         inputs = inputs_at(scenario, now / 1e9)
-        behavior = inputs.intention if behavior_of is None else behavior_of(inputs.intention,
-                                                                           obstacles)
+        behavior = (
+            inputs.intention if behavior_of is None else behavior_of(inputs.intention, obstacles)
+        )
         fx, fy, fz = inputs.force_n
-        state, sp = gen.step(state, gen.EstimateView(behavior, 0.5, now),
-                             gen.ForceView(fx, fy, fz, now), obstacles, now, params, deployed)
+        state, sp = gen.step(
+            state,
+            gen.EstimateView(behavior, 0.5, now),
+            gen.ForceView(fx, fy, fz, now),
+            obstacles,
+            now,
+            params,
+            deployed,
+        )
         trace.setpoints.append(sp)
         flags = CommandFlags.EMERGENCY_STOP if sp.estimate_stale or sp.ttc_stop else 0
-        rx = encode(MotionFrame(sp.left_mps * 1000, sp.right_mps * 1000, sp.lift_mps * 1000,
-                                sp.arm_mps * 1000, OUTRIGGER[sp.outrigger],
-                                CommandFlags(flags)), seq)
+        rx = encode(
+            MotionFrame(
+                sp.left_mps * 1000,
+                sp.right_mps * 1000,
+                sp.lift_mps * 1000,
+                sp.arm_mps * 1000,
+                OUTRIGGER[sp.outrigger],
+                CommandFlags(flags),
+            ),
+            seq,
+        )
         seq = (seq + 1) % 65536
     return trace
 
@@ -105,8 +131,11 @@ def test_default_session_moves_turns_and_operates_the_arm_without_collisions() -
     assert arm.left_mps == 0.0 and arm.right_mps == 0.0
     assert at(trace, 24.9).collision_count == 0
     # The walking person came into the front sensor's cone during the move.
-    seen = [t for t in trace.truths if 7.0 <= t.world_t_s <= 9.0 and t.readings
-            and t.readings[0].true_distance_m is not None]
+    seen = [
+        t
+        for t in trace.truths
+        if 7.0 <= t.world_t_s <= 9.0 and t.readings and t.readings[0].true_distance_m is not None
+    ]
     assert seen
 
 
@@ -119,8 +148,15 @@ def test_session_loops_back_to_the_start() -> None:
 def head_on(box_x_m: float) -> Scenario:
     return Scenario(
         name="head_on",
-        segments=(Segment(label="move", duration_s=20.0, intention="move",
-                          force_n=(20.0, 0.0, 0.0), step_length_mm=450.0),),
+        segments=(
+            Segment(
+                label="move",
+                duration_s=20.0,
+                intention="move",
+                force_n=(20.0, 0.0, 0.0),
+                step_length_mm=450.0,
+            ),
+        ),
         world=World(boxes=(Box(x_m=box_x_m, y_m=0.0, width_m=0.2, depth_m=1.0),)),
     )
 
@@ -133,8 +169,11 @@ def test_ttc_stop_halts_a_head_on_approach_and_keep_out_holds() -> None:
 
     # Noisy readings at the 2 m range edge can give short TTC stops far out (the slope of
     # two samples); the stop that matters is the one on the final approach.
-    near = next(i for i, sp in enumerate(trace.setpoints)
-                if sp.ttc_stop and gap_m(trace.truths[2 * i + 1]) < 1.0)
+    near = next(
+        i
+        for i, sp in enumerate(trace.setpoints)
+        if sp.ttc_stop and gap_m(trace.truths[2 * i + 1]) < 1.0
+    )
     truth = trace.truths[2 * near + 2]  # the command reaches the firmware one tick later
     assert truth.robot.left_mps == 0.0  # hard stop via the EMERGENCY_STOP flag
     assert 0.1 < gap_m(truth) < 0.6
@@ -147,7 +186,8 @@ def test_ttc_stop_halts_a_head_on_approach_and_keep_out_holds() -> None:
 def test_avoid_behavior_keeps_the_follower_off_the_box() -> None:
     def estimator(intention: str, obstacles: gen.ObstaclesView | None) -> str:
         near = obstacles is not None and any(
-            s.distance_m is not None and s.distance_m < 1.0 for s in obstacles.sensors)
+            s.distance_m is not None and s.distance_m < 1.0 for s in obstacles.sensors
+        )
         return "avoid_during_movement" if near else intention
 
     trace = run_session(head_on(2.5), 11.0, estimator)

@@ -50,7 +50,8 @@ def test_lift_stops_at_its_travel_and_outrigger_switches_close_at_the_ends() -> 
     assert b.switches() == (False, False) and b.robot.outrigger == "moving"
     b.on_status(status(10 * FREQ, (0, 0, 40.0, 0, 10.0)), now_ns=2)
     assert b.robot.lift_m == b.params.robot.lift_travel_m and b.robot.at_limit
-    assert b.switches() == (False, True) and b.robot.outrigger == "deployed"
+    outrigger: str = b.robot.outrigger  # on_status moved it on; mypy still narrows it to "moving"
+    assert b.switches() == (False, True) and outrigger == "deployed"
 
 
 def test_command_age_counts_from_the_report_that_fed_its_last_byte() -> None:
@@ -63,9 +64,23 @@ def test_command_age_counts_from_the_report_that_fed_its_last_byte() -> None:
     assert m.command_age_s(1000, FREQ) is None  # its last byte not in the UART yet
     m.on_status(status(2000, (0,) * 5, fed=end))
     assert m.command_age_s(2000 + FREQ // 4, FREQ) == pytest.approx(0.25)
-    m.from_mcu(pr.encode(pr.TelemetryFrame((1, 2, 3, 4), (0, 0, 0, 0), 0.0, 0.0, 0.0, 0.0,
-                                           pr.OutriggerState.RETRACTED,
-                                           pr.Fault.WATCHDOG_TRIPPED, 5, 1), 3))  # fmt: skip
+    m.from_mcu(
+        pr.encode(
+            pr.TelemetryFrame(
+                (1, 2, 3, 4),
+                (0, 0, 0, 0),
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                pr.OutriggerState.RETRACTED,
+                pr.Fault.WATCHDOG_TRIPPED,
+                5,
+                1,
+            ),
+            3,
+        )
+    )
     assert m.faults == pr.Fault.WATCHDOG_TRIPPED and m.telemetry == 1
 
 

@@ -22,11 +22,15 @@ def _status(speeds: tuple[float, ...], cycle: int = 16_000) -> bytes:
 
 def test_decoder_splits_records_across_feeds_and_counts_bad_ones() -> None:
     data = (
-        struct.pack("<BH", ord("H"), 9) + struct.pack("<BII", 1, 16_000_000, 2000)
-        + struct.pack("<BH", ord("U"), 10) + (123).to_bytes(8, "little") + b"\x02\x82"
-        + struct.pack("<BH", ord("Z"), 1) + b"\x00"  # unknown type: counted, skipped
+        struct.pack("<BH", ord("H"), 9)
+        + struct.pack("<BII", 1, 16_000_000, 2000)
+        + struct.pack("<BH", ord("U"), 10)
+        + (123).to_bytes(8, "little")
+        + b"\x02\x82"
+        + struct.pack("<BH", ord("Z"), 1)
+        + b"\x00"  # unknown type: counted, skipped
         + _status((1.0, 2.0, 3.0, 4.0, 5.0))
-    )  # fmt: skip
+    )
     dec = link.RecordDecoder()
     out = [r for i in range(len(data)) for r in dec.feed(data[i : i + 1])]
     assert out[0] == link.Hello(1, 16_000_000, 2000)

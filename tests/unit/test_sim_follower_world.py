@@ -116,8 +116,7 @@ def test_noise_std_is_the_configured_fraction_of_distance() -> None:
     params = SensorParams(noise_fraction=0.05)
     rng = np.random.default_rng(42)
     values = np.array(
-        [read_sensors(Pose2D(0, 0, 0), segs, (), FP, params, rng)[0].range_mm
-         for _ in range(2000)]
+        [read_sensors(Pose2D(0, 0, 0), segs, (), FP, params, rng)[0].range_mm for _ in range(2000)]
     )
     assert values.mean() == pytest.approx(1000, abs=5)
     assert values.std() == pytest.approx(50, rel=0.1)
@@ -182,7 +181,9 @@ def test_contacts_name_each_obstacle_and_count_new_ones() -> None:
 
 
 @given(
-    x=st.floats(-3, 3), y=st.floats(-3, 3), heading=st.floats(-math.pi, math.pi),
+    x=st.floats(-3, 3),
+    y=st.floats(-3, 3),
+    heading=st.floats(-math.pi, math.pi),
     wall_x=st.floats(-3, 3),
 )
 def test_segment_contact_matches_corner_extent(

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 import yaml
 
-from services.vision import cli
 from services.vision.calibrate import (
     BadDistanceError,
     MarkersNotFoundError,
@@ -18,6 +17,7 @@ from services.vision.calibrate import (
     mm_per_px_from_frame,
 )
 from services.vision.step_length import StepLengthParams, measure
+from tools import calibrate as calibrate_cli
 
 W, H = 640, 480
 RED = (40, 40, 200)
@@ -27,8 +27,9 @@ def frame_with(centres_px: list[tuple[float, float]], diameter_px: float = 24.0)
     image: np.ndarray = np.empty((H, W, 3), np.uint8)
     image[:] = (95, 105, 115)
     for x, y in centres_px:
-        cv2.circle(image, (round(x * 16), round(y * 16)), round(diameter_px * 8), RED, -1,
-                   cv2.LINE_AA, 4)
+        cv2.circle(
+            image, (round(x * 16), round(y * 16)), round(diameter_px * 8), RED, -1, cv2.LINE_AA, 4
+        )
     noise = np.random.default_rng(3).normal(0, 4, image.shape)
     out: np.ndarray = np.clip(image + noise, 0, 255).astype(np.uint8)
     return out
@@ -80,7 +81,7 @@ def test_calibrated_keeps_the_other_fields_and_validates():
 
 def run_cli(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="lfr")
-    cli.register(parser.add_subparsers(required=True))
+    calibrate_cli.register(parser.add_subparsers(required=True))
     args = parser.parse_args(argv)
     code: int = args.func(args)
     return code
@@ -102,11 +103,12 @@ def test_cli_prints_the_factor(target_png, capsys):
 def test_cli_uses_the_step_length_section_of_the_config(target_png, tmp_path, capsys):
     config = tmp_path / "vision.yaml"
     # A green range cannot see the red markers: exit 2 proves the config was applied.
-    config.write_text(yaml.safe_dump(
-        {"step_length": {"hsv_lower": [45, 120, 70], "hsv_upper": [75, 255, 255]}}
-    ))
-    code = run_cli(["calibrate-step", str(target_png), "--distance-mm", "450",
-                    "--config", str(config)])
+    config.write_text(
+        yaml.safe_dump({"step_length": {"hsv_lower": [45, 120, 70], "hsv_upper": [75, 255, 255]}})
+    )
+    code = run_cli(
+        ["calibrate-step", str(target_png), "--distance-mm", "450", "--config", str(config)]
+    )
     assert code == 2
     assert "found 0 marker" in capsys.readouterr().err
 
@@ -116,8 +118,16 @@ def test_cli_uses_the_step_length_section_of_the_config(target_png, tmp_path, ca
     [
         (lambda d: [str(d / "missing.png"), "--distance-mm", "300"], "cannot read image"),
         (lambda d: [str(d / "target.png"), "--distance-mm", "0"], "must be positive"),
-        (lambda d: [str(d / "target.png"), "--distance-mm", "300", "--config", str(d / "bad.yaml")],
-         "invalid step_length"),
+        (
+            lambda d: [
+                str(d / "target.png"),
+                "--distance-mm",
+                "300",
+                "--config",
+                str(d / "bad.yaml"),
+            ],
+            "invalid step_length",
+        ),
         (lambda d: [str(d / "one.png"), "--distance-mm", "300"], "need 2"),
     ],
 )
@@ -130,5 +140,5 @@ def test_cli_bad_input_exits_2_with_a_message(make_args, message, target_png, ca
 
 
 def test_standalone_main_runs_the_command(target_png, capsys):
-    assert cli.main(["calibrate-step", str(target_png), "--distance-mm", "300"]) == 0
+    assert calibrate_cli.main(["calibrate-step", str(target_png), "--distance-mm", "300"]) == 0
     assert "mm_per_px: 1.0" in capsys.readouterr().out

@@ -25,10 +25,20 @@ from services.vision.step_length import StepLengthParams, measure
 SCENARIO = {
     "name": "steps",
     "segments": [
-        {"label": "small", "duration_s": 1.0, "intention": "operate_arm",
-         "force_n": [0, 0, 0], "step_length_mm": 100.0},
-        {"label": "big", "duration_s": 1.0, "intention": "move",
-         "force_n": [0, 0, 0], "step_length_mm": 450.0},
+        {
+            "label": "small",
+            "duration_s": 1.0,
+            "intention": "operate_arm",
+            "force_n": [0, 0, 0],
+            "step_length_mm": 100.0,
+        },
+        {
+            "label": "big",
+            "duration_s": 1.0,
+            "intention": "move",
+            "force_n": [0, 0, 0],
+            "step_length_mm": 450.0,
+        },
     ],
 }
 
@@ -182,8 +192,12 @@ def test_bad_specs_raise(spec, error, scenario_file, monkeypatch):
         ("0", "device", "0", {}),
         (" 2 ", "device", "2", {}),
         ("/dev/video1", "device", "/dev/video1", {}),
-        ("device:1?width=640&height=480&fps=30", "device", "1",
-         {"width": "640", "height": "480", "fps": "30"}),
+        (
+            "device:1?width=640&height=480&fps=30",
+            "device",
+            "1",
+            {"width": "640", "height": "480", "fps": "30"},
+        ),
         ("file:///data/clip%20one.mp4?loop=1", "file", "/data/clip one.mp4", {"loop": "1"}),
         ("clips/walk.mp4", "file", "clips/walk.mp4", {}),
         ("sim:", "sim", "", {}),

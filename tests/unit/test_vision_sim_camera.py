@@ -31,10 +31,21 @@ def ramp(noise_mm: float = 0.0) -> Scenario:
             "name": "ramp",
             "noise": {"step_length_mm": noise_mm},
             "segments": [
-                {"label": "open", "duration_s": 2.0, "intention": "move",
-                 "force_n": [0, 0, 0], "step_length_mm": 80.0, "step_length_end_mm": 560.0},
-                {"label": "hold", "duration_s": 1.0, "intention": "move",
-                 "force_n": [0, 0, 0], "step_length_mm": 560.0},
+                {
+                    "label": "open",
+                    "duration_s": 2.0,
+                    "intention": "move",
+                    "force_n": [0, 0, 0],
+                    "step_length_mm": 80.0,
+                    "step_length_end_mm": 560.0,
+                },
+                {
+                    "label": "hold",
+                    "duration_s": 1.0,
+                    "intention": "move",
+                    "force_n": [0, 0, 0],
+                    "step_length_mm": 560.0,
+                },
             ],
         }
     )
@@ -79,8 +90,9 @@ def test_lighting_varies_with_time():
 def test_gradient_darkens_the_left_side():
     frame = render_frame(300.0, 0.0, PARAMS).astype(float)
     left, right = frame[:, :40].mean(), frame[:, -40:].mean()
-    assert right / left == pytest.approx((1 + PARAMS.gradient / 2) / (1 - PARAMS.gradient / 2),
-                                         rel=0.02)
+    assert right / left == pytest.approx(
+        (1 + PARAMS.gradient / 2) / (1 - PARAMS.gradient / 2), rel=0.02
+    )
 
 
 def test_noise_pool_has_the_configured_spread_and_changes_per_draw():

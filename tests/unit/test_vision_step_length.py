@@ -47,8 +47,9 @@ def draw(
     diameters = diameters_px or [MARKER_MM / DEFAULT_MM_PER_PX] * len(centres_px)
     colours = colour if isinstance(colour, list) else [colour] * len(centres_px)
     for (x, y), d, bgr in zip(centres_px, diameters, colours, strict=True):
-        cv2.circle(image, (round(x * 16), round(y * 16)), round(d / 2 * 16), bgr, -1,
-                   cv2.LINE_AA, 4)
+        cv2.circle(
+            image, (round(x * 16), round(y * 16)), round(d / 2 * 16), bgr, -1, cv2.LINE_AA, 4
+        )
     if blur_px:
         image = cv2.GaussianBlur(image, (blur_px, blur_px), 0)
     lit = image.astype(np.float32) * gain
@@ -87,8 +88,8 @@ DEGRADATIONS: dict[str, dict[str, float]] = {
 
 @pytest.mark.parametrize("name", DEGRADATIONS)
 @pytest.mark.parametrize(
-    ("distance_mm", "angle_deg"), [(45.0, 0.0), (120.0, 90.0), (250.0, 33.0), (410.0, -12.0),
-                                    (560.0, 180.0), (735.0, 1.5)]
+    ("distance_mm", "angle_deg"),
+    [(45.0, 0.0), (120.0, 90.0), (250.0, 33.0), (410.0, -12.0), (560.0, 180.0), (735.0, 1.5)],
 )
 def test_step_length_error_within_bound(name, distance_mm, angle_deg):
     degrade = DEGRADATIONS[name]
@@ -231,8 +232,9 @@ def test_cropped_pipeline_matches_full_frame_reference(seed, kernel_px, blobs):
     reference = largest_blobs(clean_mask(mask, kernel_px), params.min_blob_area_px)
     found = find_markers(mask, params)
     assert len(found) == len(reference)
-    np.testing.assert_allclose(np.array(found).reshape(-1, 2), np.array(reference).reshape(-1, 2),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        np.array(found).reshape(-1, 2), np.array(reference).reshape(-1, 2), atol=1e-9
+    )
 
 
 def test_marker_mask_is_binary_and_marks_the_disc():

@@ -24,7 +24,8 @@ N frames (one count byte changed after the BCC was computed, so the BCC no longe
 batch, ``overload`` / ``sensor_error`` status bits on every frame, ``freeze`` (repeat the last
 counts), ``nak`` / ``bad_state`` the next N commands, and ``disconnect`` the client (server).
 
-The TCP server, control channel and process entry point are in ``sim_device``.
+Scenario clock: :func:`align_to_start` sets where frame 0 stands in the scenario. The TCP
+server and process entry point are in ``service``, the control channel in ``control``.
 """
 
 from __future__ import annotations
@@ -34,8 +35,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from schemas.messages import Behavior
 from services.leader_sensor import leptrino as lp
-from services.scenario import Scenario, noisy_inputs_at
+from services.scenario import Scenario, Segment, noisy_inputs_at
 
 
 class SimDeviceError(Exception):
@@ -243,7 +245,7 @@ class SimSensor:
     # ------------------------------------------------------------------ control
 
     def control(self, line: str) -> dict[str, object]:
-        """Apply one control command (see ``sim_device``); the counters after it."""
+        """Apply one control command (see ``service``); the counters after it."""
         words = line.split()
         if not words:
             raise ControlError("empty command")
@@ -282,3 +284,31 @@ def _corrupt(body: bytes, offset: int) -> bytes:
     damaged = bytearray(body)
     damaged[offset] ^= 0x01 if damaged[offset] not in (0x10, 0x11) else 0x04
     return b"\x10\x02" + lp.stuff(bytes(damaged)) + bytes((lp.DLE, lp.ETX, check))
+
+
+def not_gripped_before(scenario: Scenario, lead_s: float) -> Scenario:
+    """``scenario`` after ``lead_s`` [s] of no grip force (the operator not holding on yet)."""
+    idle = Segment(
+        label="not_gripped",
+        duration_s=lead_s,
+        intention=Behavior.STOP,
+        force_n=(0.0, 0.0, 0.0),
+        step_length_mm=scenario.segments[0].step_length_mm,
+    )
+    return scenario.model_copy(update={"segments": (idle, *scenario.segments)})
+
+
+def align_to_start(device: SimSensor, start_ns: int, wall_ns: int) -> float:
+    """Make the next frame 0 show the scenario at ``wall_ns - start_ns`` (Unix ns) [s].
+
+    Before the start of a scenario that does not loop nobody holds the grip, so the host's
+    zero offset, taken over its first frames, cannot swallow the first segment's force.
+    Returns that scenario time [s].
+    """
+    t_s = (wall_ns - start_ns) / 1e9
+    if t_s < 0 and not device.scenario.loop:
+        device.scenario = not_gripped_before(device.scenario, -t_s)
+        device.t_offset_s = 0.0
+    else:
+        device.t_offset_s = t_s
+    return t_s

@@ -1,0 +1,1 @@
+"""The simulated Leptrino force sensor: the device model (pure) and its TCP service."""

@@ -1,0 +1,3 @@
+from services.sim_leptrino.service import main
+
+main()
