@@ -7,13 +7,23 @@
 # reaching Debian's archive (the firmware stage installs its toolchain with it).
 ARG BASE_IMAGE=python:3.11-slim-bookworm
 
-# --- firmware: the follower's ELF and the simavr harness that runs it (sim_follower with
-# SIM_FOLLOWER_FIRMWARE=simavr). Built here so the image needs only libsimavr at run time.
+# --- firmware: everything that needs a compiler. The follower's ELF and the simavr harness
+# that runs it (sim_follower with SIM_FOLLOWER_FIRMWARE=simavr), and wheels for the locked
+# packages PyPI serves only as source (cobs: without a compiler pip would install its slower
+# pure-Python fallback). The runtime stage takes the results and needs no toolchain.
 FROM ${BASE_IMAGE} AS firmware
 RUN apt-get update -q \
     && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends \
        gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev pkg-config gcc libc6-dev make \
+       python3-dev \
     && rm -rf /var/lib/apt/lists/*
+COPY requirements/runtime.lock build/ca-bundle.cr[t] /tmp/lfr-build/
+RUN set -eu; \
+    if [ -f /tmp/lfr-build/ca-bundle.crt ]; then export PIP_CERT=/tmp/lfr-build/ca-bundle.crt; fi; \
+    python3 -m venv /tmp/wheel-venv; \
+    /tmp/wheel-venv/bin/pip wheel --no-deps --no-binary cobs -w /out/wheels \
+      "$(grep -E '^cobs==' /tmp/lfr-build/runtime.lock)"; \
+    ls /out/wheels/cobs-*-cp3*.whl
 COPY firmware /src/firmware
 # The harness must build. The firmware is another team's work in progress: without its
 # Makefile (or if it does not compile) the image still builds, and sim_follower with
@@ -46,10 +56,13 @@ RUN python3 -m venv /opt/venv
 # build/ca-bundle.crt is optional (the glob lets it be absent): scripts/build-image.sh puts the
 # host's CA bundle there for networks where TLS verifies only against it.
 COPY requirements/runtime.lock build/ca-bundle.cr[t] /tmp/lfr-build/
+COPY --from=firmware /out/wheels /tmp/lfr-build/wheels
 RUN set -eu; \
     if [ -f /tmp/lfr-build/ca-bundle.crt ]; then export PIP_CERT=/tmp/lfr-build/ca-bundle.crt; fi; \
-    pip install --no-deps -r /tmp/lfr-build/runtime.lock "setuptools==${SETUPTOOLS_VERSION}"; \
+    pip install --no-deps --find-links /tmp/lfr-build/wheels -r /tmp/lfr-build/runtime.lock \
+      "setuptools==${SETUPTOOLS_VERSION}"; \
     pip check; \
+    python -c "import cobs.cobs._cobs_ext" ; \
     rm -rf /tmp/lfr-build
 
 # The simavr runtime library for the harness (and libelf, its dependency); nothing else of
@@ -57,7 +70,8 @@ RUN set -eu; \
 RUN apt-get update -q \
     && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends libsimavr2 \
     && rm -rf /var/lib/apt/lists/*
-COPY --from=firmware /out/ /usr/local/
+COPY --from=firmware /out/bin /usr/local/bin
+COPY --from=firmware /out/share /usr/local/share
 
 RUN groupadd --system --gid 10001 lfr \
     && useradd --system --uid 10001 --gid lfr --home-dir /app --shell /usr/sbin/nologin lfr \

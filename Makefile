@@ -22,7 +22,9 @@ sim: venv
 
 lint: venv
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/mypy schemas services
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy schemas services mcapkit tools tests bench
+	$(VENV)/bin/lint-imports --no-cache
 
 ## Lint, unit, contract and loopback integration tests, then the compose tests (build the image).
 test: lint

@@ -72,6 +72,10 @@ services:
     environment: *secure-env
     volumes: ["${LFR_CERTS_DIR:-./certs}/recorder:/run/lfr/tls:ro"]
 
+  viz:
+    environment: *secure-env
+    volumes: ["${LFR_CERTS_DIR:-./certs}/viz:/run/lfr/tls:ro"]
+
   # --- the sim profile on the secure bus (tests; a rehearsal of the hardware set-up) ---------
   leader_sensor:
     environment: *secure-env

@@ -4,7 +4,7 @@
 # Run through scripts/compose.sh (picks `docker compose` or `docker-compose`); build the image
 # first with scripts/build-image.sh (no registry here: the build arg default cannot be pulled).
 #
-# Profiles: sim, hardware, record, replay. Core services carry no profile.
+# Profiles: sim, hardware, record, replay, viz. Core services carry no profile.
 # LFR_SIM_SCENARIO names the scenario the three simulators play (config/scenarios/, default
 # sim_default).
 # A new service reuses the shared settings:
@@ -30,6 +30,11 @@ x-lfr-env: &lfr-env
   LFR_ROBOT_ID: ${LFR_ROBOT_ID:-r1}
   LFR_ZENOH__MODE: client
   LFR_ZENOH__CONNECT: '["tcp/router:7447"]'
+
+# The gateway stands between the bus and the motors, and its STOP is the 100 ms bound: it
+# weighs 4x any other container in the CPU scheduler (docker's default is 1024), so a busy
+# host delays it least. The relative weight only acts when the CPUs are contended.
+x-safety-cpu-shares: &safety-cpu-shares 4096
 
 # A bus service: the base, the bus environment, and started only once the router is healthy
 # (a zenoh client started before its router fails to open: connect.timeout_ms 0).
@@ -93,7 +98,7 @@ services:
   # (tests/compose/test_device_isolation.py). A driver cannot have networks of its own then.
   sim_leptrino:
     <<: *lfr-service
-    command: ["python", "-m", "services.leader_sensor.sim_device"]
+    command: ["python", "-m", "services.sim_leptrino"]
     networks: [leader]
     environment: {<<: *lfr-env, SIM_LEPTRINO_HOST: 127.0.0.1,
                   SIM_LEPTRINO_SCENARIO: "scenarios/${LFR_SIM_SCENARIO:-sim_default}.yaml"}
@@ -103,6 +108,8 @@ services:
     <<: *lfr-service
     command: ["python", "-m", "services.sim_follower"]
     networks: [follower]
+    # It stands in for the Mega, which has a core to itself: a busy host must not slow it.
+    cpu_shares: *safety-cpu-shares
     # Ground truth at 100 Hz: the compose tests time the wheel stops from it.
     environment: {<<: *lfr-env, SIM_FOLLOWER_HOST: 127.0.0.1, SIM_FOLLOWER_TRUTH_HZ: "100",
                   SIM_FOLLOWER_FIRMWARE: "${LFR_SIM_FIRMWARE:-model}",
@@ -130,6 +137,7 @@ services:
     <<: *lfr-service
     command: ["python", "-m", "services.gateway"]
     network_mode: "service:sim_follower"
+    cpu_shares: *safety-cpu-shares
     environment: {<<: *lfr-env, GATEWAY_PORT_URL: "socket://127.0.0.1:5770"}
     depends_on: {router: {condition: service_healthy}, sim_follower: {condition: service_started}}
     profiles: [sim]
@@ -157,6 +165,7 @@ services:
     <<: *lfr-service
     command: ["python", "-m", "services.gateway"]
     networks: [follower]
+    cpu_shares: *safety-cpu-shares
     environment: {<<: *lfr-env, GATEWAY_PORT_URL: /dev/follower}
     devices: ["${LFR_FOLLOWER_DEVICE:-/dev/ttyACM1}:/dev/follower"]
     group_add: [dialout]
@@ -195,6 +204,19 @@ services:
       - ./recordings:/app/shipped-recordings:ro
     restart: "no"
     profiles: [replay]
+
+  # --- viz: the bus live in Foxglove (ws://localhost:8765; README "Live view in Foxglove") ---
+  viz:
+    <<: *lfr-service
+    command: ["python", "-m", "services.viz"]
+    networks: [leader]
+    environment:
+      <<: *lfr-env
+      VIZ_HOST: 0.0.0.0  # inside the container; the host publishes it on loopback only
+    ports:
+      # Loopback only: the WebSocket server has no authentication.
+      - "127.0.0.1:${LFR_VIZ_PORT:-8765}:8765"
+    profiles: [viz]
 
 # Two sides, as on the robot: the leader PC (operator devices, estimator, motion generator,
 # recorder) and the follower robot (gateway and its serial device). The router sits on both,

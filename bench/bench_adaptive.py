@@ -1,9 +1,9 @@
 """Adaptive-method benchmark: live per-sample cost and batch throughput against the paper's.
 
-The issue's limit is 20 us per live sample for the adaptive method. The baseline is the
-paper's method (equation 2) through the same ``LiveEstimator.step`` and ``BatchEstimator.run``
-in the same run, on the same campaign inputs (services.quality.campaign), so the ratio is
-what matters on a loaded machine; the absolute figures are this machine's.
+The project's limit (docs/benchmarks.md) is 20 us per live sample for the adaptive method. The
+baseline is the paper's method (equation 2) through the same ``LiveEstimator.step`` and
+``BatchEstimator.run`` in the same run, on the same campaign inputs (tools.quality.campaign), so
+the ratio is what matters on a loaded machine; the absolute figures are this machine's.
 
 Run: .venv/bin/python bench/bench_adaptive.py [--sessions 40] [--repeat 5]
 """
@@ -16,7 +16,7 @@ import time
 
 from services.intention.estimator import BatchEstimator, EstimatorInputs, LiveEstimator
 from services.intention.params import EstimatorParams
-from services.quality.campaign import Session, generate_campaign
+from tools.quality.campaign import Session, generate_campaign
 
 
 def live_samples(sessions: list[Session]) -> list[EstimatorInputs]:

@@ -4,7 +4,7 @@ Bus path: ``Publisher.put`` (pydantic → JSON) → zenoh → inbox callback →
 → ``Inbox.poll`` (JSON → validated ForceSample). Bare path: ``session.put`` of the same JSON
 bytes → subscriber callback → a waiting thread wakes. Both use two peer sessions connected
 over loopback TCP in one process, one message in flight at a time, blocks interleaved so
-machine noise hits both alike. Target (issue 2): bus median ≤ 1.5 × bare median.
+machine noise hits both alike. Target (docs/benchmarks.md): bus median ≤ 1.5 × bare median.
 
     .venv/bin/python bench/bench_bus.py [--samples 2000]
 """
@@ -15,6 +15,7 @@ import argparse
 import statistics
 import threading
 import time
+from typing import Any
 
 import zenoh
 
@@ -33,7 +34,7 @@ def _pair() -> tuple[Bus, Bus]:
     return a, b
 
 
-def _sample(pub) -> ForceSample:  # type: ignore[no-untyped-def]
+def _sample(pub) -> ForceSample:
     return ForceSample(
         header=pub.header(),
         fx_n=1.5,
@@ -46,12 +47,12 @@ def _sample(pub) -> ForceSample:  # type: ignore[no-untyped-def]
     )
 
 
-def bus_hops(inbox, pub, b: Bus, count: int) -> list[float]:  # type: ignore[no-untyped-def]
+def bus_hops(inbox, pub, b: Bus, count: int) -> list[float]:
     out = []
     for _ in range(count):
         start = time.perf_counter_ns()
         pub.put(_sample(pub))
-        got: list = []
+        got: list[Any] = []
         while not got:
             b.wait(1.0)
             got = inbox.poll()

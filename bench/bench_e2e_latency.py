@@ -45,8 +45,8 @@ import zenoh
 from schemas.topics import FORCE, MOTION_COMMAND
 from services.common.bus import Bus, zenoh_config
 from services.common.settings import ZenohSettings
-from services.common.sim_cmd import stop_all
 from services.gateway import protocol as pr
+from tools.sim import stop_all
 
 
 def free_tcp_port() -> int:
@@ -56,8 +56,14 @@ def free_tcp_port() -> int:
         return int(sock.getsockname()[1])
 
 
-PIPELINE = ("services.leader_sensor.sim_device", "services.leader_sensor", "services.vision",
-            "services.intention", "services.motion", "services.gateway")  # fmt: skip
+PIPELINE = (
+    "services.sim_leptrino",
+    "services.leader_sensor",
+    "services.vision",
+    "services.intention",
+    "services.motion",
+    "services.gateway",
+)
 PAYLOAD_BYTES = 330  # a ForceSample's JSON
 
 
@@ -99,20 +105,35 @@ class Follower:
             if time.monotonic() >= next_tm:  # 30 Hz telemetry keeps the link up
                 next_tm += 1 / 30
                 seq = pr.next_seq(seq)
-                tm = pr.TelemetryFrame((2000, 2000, 2000, 2000), (0, 0, 0, 0), 0.0, 0.0, 0.0,
-                                       0.0, pr.OutriggerState.RETRACTED, pr.Fault(0),
-                                       int(time.monotonic() * 1000) % 2**32, 0)  # fmt: skip
+                tm = pr.TelemetryFrame(
+                    (2000, 2000, 2000, 2000),
+                    (0, 0, 0, 0),
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                    pr.OutriggerState.RETRACTED,
+                    pr.Fault(0),
+                    int(time.monotonic() * 1000) % 2**32,
+                    0,
+                )
                 conn.sendall(pr.encode(tm, seq))
 
 
 def pipeline_env(endpoint: str, robot_id: str, follower_port: int) -> dict[str, str]:
     leptrino, control = free_tcp_port(), free_tcp_port()
     env = dict(os.environ)
-    env.update(LFR_ROBOT_ID=robot_id, LFR_ZENOH__MODE="peer", LFR_LOG_LEVEL="WARNING",
-               LFR_ZENOH__CONNECT=f'["{endpoint}"]', SIM_LEPTRINO_PORT=str(leptrino),
-               SIM_LEPTRINO_CONTROL_PORT=str(control),
-               LEADER_SENSOR_PORT=f"socket://127.0.0.1:{leptrino}", VISION_SOURCE="sim:",
-               GATEWAY_PORT_URL=f"socket://127.0.0.1:{follower_port}")  # fmt: skip
+    env.update(
+        LFR_ROBOT_ID=robot_id,
+        LFR_ZENOH__MODE="peer",
+        LFR_LOG_LEVEL="WARNING",
+        LFR_ZENOH__CONNECT=f'["{endpoint}"]',
+        SIM_LEPTRINO_PORT=str(leptrino),
+        SIM_LEPTRINO_CONTROL_PORT=str(control),
+        LEADER_SENSOR_PORT=f"socket://127.0.0.1:{leptrino}",
+        VISION_SOURCE="sim:",
+        GATEWAY_PORT_URL=f"socket://127.0.0.1:{follower_port}",
+    )
     return env
 
 
@@ -152,11 +173,14 @@ def run_pipeline(seconds: float, warmup_s: float) -> dict[str, np.ndarray]:
     return figures(np.array(f_stamp), np.array(f_recv), np.array(c_stamp), np.array(written))
 
 
-def figures(f_stamp: np.ndarray, f_recv: np.ndarray, c_stamp: np.ndarray,
-            written: np.ndarray) -> dict[str, np.ndarray]:  # fmt: skip
+def figures(
+    f_stamp: np.ndarray, f_recv: np.ndarray, c_stamp: np.ndarray, written: np.ndarray
+) -> dict[str, np.ndarray]:
     if len(f_stamp) < 100 or len(c_stamp) < 10 or len(written) < 10:
-        raise SystemExit(f"too little traffic: {len(f_stamp)} forces, {len(c_stamp)} "
-                         f"commands, {len(written)} frames")  # fmt: skip
+        raise SystemExit(
+            f"too little traffic: {len(f_stamp)} forces, {len(c_stamp)} "
+            f"commands, {len(written)} frames"
+        )
     # the command each frame carries: the newest stamped before the bytes arrived
     ci = np.searchsorted(c_stamp, written, side="right") - 1
     ok = ci >= 0
@@ -171,16 +195,24 @@ def figures(f_stamp: np.ndarray, f_recv: np.ndarray, c_stamp: np.ndarray,
     wi = np.searchsorted(cmd, f_stamp, side="left")
     keep = wi < len(cmd)
     reaction = wr[wi[keep]] - f_stamp[keep]
-    return {"path": path / 1e6, "age": age / 1e6, "reaction": reaction / 1e6,
-            "force hop": hop / 1e6, "command path": (wr - cmd) / 1e6}  # fmt: skip
+    return {
+        "path": path / 1e6,
+        "age": age / 1e6,
+        "reaction": reaction / 1e6,
+        "force hop": hop / 1e6,
+        "command path": (wr - cmd) / 1e6,
+    }
 
 
 # --------------------------------------------------------------------------- the bare chain
 
 
 def _session(endpoint: str, listen: bool = False) -> zenoh.Session:
-    settings = ZenohSettings(mode="peer", connect=() if listen else (endpoint,),
-                             listen=(endpoint,) if listen else ("tcp/127.0.0.1:0",))  # fmt: skip
+    settings = ZenohSettings(
+        mode="peer",
+        connect=() if listen else (endpoint,),
+        listen=(endpoint,) if listen else ("tcp/127.0.0.1:0",),
+    )
     return zenoh.open(zenoh_config(settings))
 
 
@@ -194,7 +226,7 @@ def role_source(endpoint: str, key: str, seconds: float) -> None:
         pub.put(b"%019d " % time.time_ns() + pad)
         next_ns += period_ns
         time.sleep(max(0.0, (next_ns - time.monotonic_ns()) / 1e9))
-    session.close()  # type: ignore[no-untyped-call]
+    session.close()
 
 
 def role_relay(endpoint: str, key_in: str, key_out: str) -> None:
@@ -226,8 +258,7 @@ def run_bare(seconds: float, warmup_s: float) -> np.ndarray:
         spawn([*me, "relay", endpoint, f"{prefix}/a", f"{prefix}/b"], env),
     ]
     conn, _ = server.accept()
-    children.append(spawn([*me, "source", endpoint, f"{prefix}/a", str(seconds + warmup_s)],
-                          env))  # fmt: skip
+    children.append(spawn([*me, "source", endpoint, f"{prefix}/a", str(seconds + warmup_s)], env))
     latencies, buf, start_s = [], b"", time.monotonic()
     conn.settimeout(2.0)
     try:
@@ -243,7 +274,7 @@ def run_bare(seconds: float, warmup_s: float) -> np.ndarray:
                     latencies.append(t - stamp)
     finally:
         stop_all(children)
-        hub.close()  # type: ignore[no-untyped-call]
+        hub.close()
     return np.array(latencies) / 1e6
 
 
@@ -275,10 +306,18 @@ def main(argv: list[str] | None = None) -> int:
         print(_row(f"pipeline {name}", ms))
     ratio_p50 = np.percentile(ours["path"], 50) / np.percentile(bare, 50)
     ratio_p99 = np.percentile(ours["path"], 99) / np.percentile(bare, 99)
-    print(f"path / bare chain: p50 {ratio_p50:.2f}x, p99 {ratio_p99:.2f}x "
-          f"(targets: p99 < 2 ms, <= 1.5x)")  # fmt: skip
-    print(json.dumps({"bare_p99_ms": float(np.percentile(bare, 99)),
-                      "path_p99_ms": float(np.percentile(ours["path"], 99))}))  # fmt: skip
+    print(
+        f"path / bare chain: p50 {ratio_p50:.2f}x, p99 {ratio_p99:.2f}x "
+        f"(targets: p99 < 2 ms, <= 1.5x)"
+    )
+    print(
+        json.dumps(
+            {
+                "bare_p99_ms": float(np.percentile(bare, 99)),
+                "path_p99_ms": float(np.percentile(ours["path"], 99)),
+            }
+        )
+    )
     return 0
 
 

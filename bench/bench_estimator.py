@@ -1,7 +1,7 @@
 """Estimator benchmark: our live and batch paths against simpful, and ``lfr estimate``.
 
 simpful (zero-order Sugeno, crisp consequents, AND_PRODUCT) implements the paper's simplified
-fuzzy inference exactly (../shared/reference/fuzzy-baseline.md), so it is the peer: it
+fuzzy inference exactly (docs/sources.md §5), so it is the peer: it
 evaluates the same three rule bases (Tables 3-5) on the same membership functions here, in
 the same run, and the figures that matter are the ratios. simpful does only the inference;
 our live figure is a full estimate (three indices, history, behavior map, episodes).
@@ -224,7 +224,7 @@ def bench_cli(path: Path, out: Path) -> tuple[float, float]:
     cmd = [
         sys.executable,
         "-m",
-        "services.intention.cli",
+        "tools.estimate.cli",
         "estimate",
         str(path),
         "--output",

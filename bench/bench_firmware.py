@@ -96,16 +96,24 @@ def main() -> None:
     worst, mean = paced["worst_pass_cycles"], paced["mean_pass_cycles"]
     tx, rx = paced["tx_bytes_s"], paced["rx_bytes_s"]
     print(f"flash: {flash} B of 253952 (256 KB less the 8 KB bootloader)")
-    print(f"static RAM (data + bss): {ram} B of {RAM_BYTES} (budget {RAM_BYTES // 2}): "
-          f"{'OK' if ram <= RAM_BYTES // 2 else 'OVER'}")  # fmt: skip
-    print(f"main loop, {paced['sensors_ranging']:.0f} ToF ranging, commands at 50 Hz, "
-          f"{paced['sim_s']:.1f} s simulated: worst pass {worst:.0f} cycles "
-          f"({worst / FREQ * 1e6:.0f} us), mean {mean:.0f} cycles ({mean / FREQ * 1e6:.0f} us)"
-          " [cycles between successive wdr]")  # fmt: skip
-    print(f"UART MCU->host {tx:.0f} B/s, host->MCU {rx:.0f} B/s of {LINE_BYTES_S:.0f} B/s each"
-          f" way ({tx / LINE_BYTES_S:.0%}, {rx / LINE_BYTES_S:.0%})")  # fmt: skip
-    print(f"simulation speed: paced {paced['speed']:.2f} x real time, "
-          f"unpaced {unpaced['speed']:.2f} x real time")  # fmt: skip
+    print(
+        f"static RAM (data + bss): {ram} B of {RAM_BYTES} (budget {RAM_BYTES // 2}): "
+        f"{'OK' if ram <= RAM_BYTES // 2 else 'OVER'}"
+    )
+    print(
+        f"main loop, {paced['sensors_ranging']:.0f} ToF ranging, commands at 50 Hz, "
+        f"{paced['sim_s']:.1f} s simulated: worst pass {worst:.0f} cycles "
+        f"({worst / FREQ * 1e6:.0f} us), mean {mean:.0f} cycles ({mean / FREQ * 1e6:.0f} us)"
+        " [cycles between successive wdr]"
+    )
+    print(
+        f"UART MCU->host {tx:.0f} B/s, host->MCU {rx:.0f} B/s of {LINE_BYTES_S:.0f} B/s each"
+        f" way ({tx / LINE_BYTES_S:.0%}, {rx / LINE_BYTES_S:.0%})"
+    )
+    print(
+        f"simulation speed: paced {paced['speed']:.2f} x real time, "
+        f"unpaced {unpaced['speed']:.2f} x real time"
+    )
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ machine load hits both alike:
 
 Latency of one command = follower arrival time - the publisher's clock just before ``put``
 (one clock, this process). The gateway's added latency is reported as gateway minus bare at
-p50 and at p99, per command rate (50 Hz and 1 kHz). Target (issue 5): added p99 < 0.5 ms.
+p50 and at p99, per command rate (50 Hz and 1 kHz). Target (docs/benchmarks.md): added p99 < 0.5 ms.
 Each command's wheel speeds encode its index, so every arrival is matched to its command.
 
     .venv/bin/python bench/bench_gateway.py [--seconds-50hz 12] [--seconds-1khz 6]
@@ -40,7 +40,7 @@ from pathlib import Path
 
 import zenoh
 
-from schemas.messages import DeviceStatus, Header, MotionCommand
+from schemas.messages import Behavior, DeviceStatus, Header, MotionCommand
 from schemas.topics import FOLLOWER_LINK, MOTION_COMMAND
 from services.common.bus import Bus, zenoh_config
 from services.common.settings import ZenohSettings
@@ -50,7 +50,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DEADLINE_NS = 100_000_000  # every command valid for 100 ms, as motion sends them
 TELEMETRY_PERIOD_S = 0.02  # the firmware's 50 Hz
 BOOT_S = 0.2  # fake follower: connect -> READY
-TARGET_ADDED_P99_US = 500.0  # issue 5
+TARGET_ADDED_P99_US = 500.0  # docs/benchmarks.md
 STALL_US = 2000.0  # a bare zenoh->socket write slower than this is the machine, not code
 
 
@@ -75,10 +75,16 @@ def index_of(frame: pr.MotionFrame) -> int:
 def command(index: int, stamp_ns: int) -> MotionCommand:
     left, right = wheel_mm_s(index)
     return MotionCommand(
-        header=Header(stamp_ns=stamp_ns, seq=index, source="bench"), left_wheel_mps=left / 1000,
-        right_wheel_mps=right / 1000, lift_mps=0.01, arm_mps=0.0, outrigger="deploy",
-        behavior="move", deadline_ns=stamp_ns + DEADLINE_NS, estimate_seq=None,
-    )  # fmt: skip
+        header=Header(stamp_ns=stamp_ns, seq=index, source="bench"),
+        left_wheel_mps=left / 1000,
+        right_wheel_mps=right / 1000,
+        lift_mps=0.01,
+        arm_mps=0.0,
+        outrigger="deploy",
+        behavior=Behavior.MOVE,
+        deadline_ns=stamp_ns + DEADLINE_NS,
+        estimate_seq=None,
+    )
 
 
 def wire(index: int) -> bytes:
@@ -105,8 +111,8 @@ def bare_child(endpoint: str, key: str, port: int, count: int) -> None:
     sub = session.declare_subscriber(key, on_sample)
     print("ready", flush=True)
     sys.stdin.read()  # until the parent closes our stdin
-    sub.undeclare()  # type: ignore[no-untyped-call]
-    session.close()  # type: ignore[no-untyped-call]
+    sub.undeclare()
+    session.close()
     sock.close()
 
 
@@ -152,9 +158,18 @@ class Follower:
         seq, uptime_ms = 0, 0
         while not self.stop.wait(TELEMETRY_PERIOD_S):
             seq, uptime_ms = pr.next_seq(seq), uptime_ms + 20
-            t = pr.TelemetryFrame((500, 8190, 1200, 300), (0, 0, 0, 2), 100.0, -100.0, 50.0,
-                                  2.0, pr.OutriggerState.DEPLOYED, pr.Fault.NONE, uptime_ms,
-                                  0)  # fmt: skip
+            t = pr.TelemetryFrame(
+                (500, 8190, 1200, 300),
+                (0, 0, 0, 2),
+                100.0,
+                -100.0,
+                50.0,
+                2.0,
+                pr.OutriggerState.DEPLOYED,
+                pr.Fault.NONE,
+                uptime_ms,
+                0,
+            )
             with suppress(OSError):
                 conn.sendall(pr.encode(t, seq))
 
@@ -207,9 +222,15 @@ class Publishers:
 @contextmanager
 def child(args: list[str], env: dict[str, str], log: Path) -> Iterator[subprocess.Popen[str]]:
     with log.open("w") as out:
-        proc = subprocess.Popen([sys.executable, *args], env={**os.environ, **env}, cwd=ROOT,
-                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=out,
-                                text=True)  # fmt: skip
+        proc = subprocess.Popen(
+            [sys.executable, *args],
+            env={**os.environ, **env},
+            cwd=ROOT,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=out,
+            text=True,
+        )
     try:
         yield proc
     finally:
@@ -279,23 +300,37 @@ def main() -> None:
     gw_follower.start()
     bare_follower.start()
     bare_key = f"lfr/{robot}/bench/bare_command"
-    env = {"LFR_ROBOT_ID": robot, "LFR_ZENOH__MODE": "peer",
-           "LFR_ZENOH__CONNECT": f'["{endpoint}"]', "LFR_CONFIG_DIR": str(ROOT / "config"),
-           "GATEWAY_PORT_URL": f"socket://127.0.0.1:{gw_follower.port}",
-           "GATEWAY_LOG_LEVEL": "WARNING"}  # fmt: skip
+    env = {
+        "LFR_ROBOT_ID": robot,
+        "LFR_ZENOH__MODE": "peer",
+        "LFR_ZENOH__CONNECT": f'["{endpoint}"]',
+        "LFR_CONFIG_DIR": str(ROOT / "config"),
+        "GATEWAY_PORT_URL": f"socket://127.0.0.1:{gw_follower.port}",
+        "GATEWAY_LOG_LEVEL": "WARNING",
+    }
     if args.poll_s is not None:
         env["GATEWAY_POLL_S"] = str(args.poll_s)
     logs = Path(tempfile.mkdtemp(prefix="bench_gateway_"))
     status = hub.subscribe(FOLLOWER_LINK)
-    bare_args = ["bench/bench_gateway.py", "--bare-child", endpoint, bare_key,
-                 str(bare_follower.port), str(total)]  # fmt: skip
-    with (child(["-m", "services.gateway"], env, logs / "gateway.log"),
-          child(bare_args, {}, logs / "bare.log") as bare):  # fmt: skip
+    bare_args = [
+        "bench/bench_gateway.py",
+        "--bare-child",
+        endpoint,
+        bare_key,
+        str(bare_follower.port),
+        str(total),
+    ]
+    with (
+        child(["-m", "services.gateway"], env, logs / "gateway.log"),
+        child(bare_args, {}, logs / "bare.log") as bare,
+    ):
         assert bare.stdout is not None
         bare.stdout.readline()  # "ready": the bare subscriber is declared
         first = wait_for_ok(status)
-        pubs = Publishers(hub.publisher(MOTION_COMMAND), hub.session.declare_publisher(
-            bare_key, encoding=zenoh.Encoding.APPLICATION_JSON))  # fmt: skip
+        pubs = Publishers(
+            hub.publisher(MOTION_COMMAND),
+            hub.session.declare_publisher(bare_key, encoding=zenoh.Encoding.APPLICATION_JSON),
+        )
         warm_up(pubs, "gateway", gw_follower)
         warm_up(pubs, "bare", bare_follower)
         sent: dict[tuple[float, str], list[int]] = {}
@@ -308,36 +343,58 @@ def main() -> None:
         last = status.latest()
         gw_follower.stop.set()
     hub.close()
-    report(pubs, sent, gw_follower.arrival_ns(), bare_follower.arrival_ns(), args, first,
-           last.msg if last else None)  # fmt: skip
+    report(
+        pubs,
+        sent,
+        gw_follower.arrival_ns(),
+        bare_follower.arrival_ns(),
+        args,
+        first,
+        last.msg if last else None,
+    )
 
 
 def report(
-    pubs: Publishers, sent: dict[tuple[float, str], list[int]], gw: dict[int, int],
-    bare: dict[int, int], args: argparse.Namespace, first: DeviceStatus, last: DeviceStatus | None,
-) -> None:  # fmt: skip
+    pubs: Publishers,
+    sent: dict[tuple[float, str], list[int]],
+    gw: dict[int, int],
+    bare: dict[int, int],
+    args: argparse.Namespace,
+    first: DeviceStatus,
+    last: DeviceStatus | None,
+) -> None:
     poll = args.poll_s if args.poll_s is not None else "default (config/gateway.yaml)"
-    print(f"gateway added latency, publish -> bytes at the follower socket; load {loadavg()}; "
-          f"gateway poll_s {poll}; blocks {args.blocks} interleaved")  # fmt: skip
+    print(
+        f"gateway added latency, publish -> bytes at the follower socket; load {loadavg()}; "
+        f"gateway poll_s {poll}; blocks {args.blocks} interleaved"
+    )
     for rate_hz in sorted({r for r, _ in sent}):
-        lat = {p: latencies_us(pubs, sent[(rate_hz, p)], gw if p == "gateway" else bare)
-               for p in ("gateway", "bare")}  # fmt: skip
+        lat = {
+            p: latencies_us(pubs, sent[(rate_hz, p)], gw if p == "gateway" else bare)
+            for p in ("gateway", "bare")
+        }
         for p in ("gateway", "bare"):
             xs, n = lat[p], len(sent[(rate_hz, p)])
-            print(f"{rate_hz:6.0f} Hz {p:8s}: p50 {pct(xs, 50):7.1f} us  p99 {pct(xs, 99):7.1f} us"
-                  f"  max {max(xs):8.1f} us  (received {len(xs)}/{n})")  # fmt: skip
+            print(
+                f"{rate_hz:6.0f} Hz {p:8s}: p50 {pct(xs, 50):7.1f} us  p99 {pct(xs, 99):7.1f} us"
+                f"  max {max(xs):8.1f} us  (received {len(xs)}/{n})"
+            )
         d50 = pct(lat["gateway"], 50) - pct(lat["bare"], 50)
         d99 = pct(lat["gateway"], 99) - pct(lat["bare"], 99)
         verdict = "met" if d99 < TARGET_ADDED_P99_US else "NOT met"
         if pct(lat["bare"], 99) > STALL_US:  # the floor itself stalls: p99s measure the machine
             verdict = f"inconclusive, bare p99 > {STALL_US:.0f} us: machine stalls dominate"
-        print(f"{rate_hz:6.0f} Hz added by gateway: p50 {d50:+7.1f} us  p99 {d99:+7.1f} us"
-              f"  (target added p99 < {TARGET_ADDED_P99_US:.0f} us: {verdict})")  # fmt: skip
+        print(
+            f"{rate_hz:6.0f} Hz added by gateway: p50 {d50:+7.1f} us  p99 {d99:+7.1f} us"
+            f"  (target added p99 < {TARGET_ADDED_P99_US:.0f} us: {verdict})"
+        )
     if last is not None:
         c, c0 = last.counters, first.counters
         keys = ("forwarded", "dropped_late", "dropped_reordered", "stops_sent", "write_errors")
-        print("gateway counters during the run: "
-              + ", ".join(f"{k} {c.get(k, 0) - c0.get(k, 0)}" for k in keys))  # fmt: skip
+        print(
+            "gateway counters during the run: "
+            + ", ".join(f"{k} {c.get(k, 0) - c0.get(k, 0)}" for k in keys)
+        )
 
 
 if __name__ == "__main__":

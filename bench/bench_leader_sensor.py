@@ -38,7 +38,7 @@ from services.common.bus import Bus  # noqa: E402
 from services.common.settings import ZenohSettings  # noqa: E402
 from services.leader_sensor import leptrino as lp  # noqa: E402
 from services.leader_sensor.service import LeaderSensorSettings, serve  # noqa: E402
-from services.leader_sensor.sim_device import control_command  # noqa: E402
+from services.sim_leptrino.control import control_command  # noqa: E402
 from tests.helpers import free_tcp_port  # noqa: E402
 
 RATED = lp.RatedValues((500.0,) * 3, (4.0,) * 3)
@@ -50,10 +50,18 @@ RATED = lp.RatedValues((500.0,) * 3, (4.0,) * 3)
 def _stream(n: int) -> bytes:
     # Varied counts, some with 0x10 bytes so stuffing is exercised as in real data.
     frames = [
-        lp.encode_data_frame(((k * 37) % 20000 - 10000, 0x1010 if k % 7 == 0 else k % 300,
-                              -k % 5000, 1, -1, k % 4096))
+        lp.encode_data_frame(
+            (
+                (k * 37) % 20000 - 10000,
+                0x1010 if k % 7 == 0 else k % 300,
+                -k % 5000,
+                1,
+                -1,
+                k % 4096,
+            )
+        )
         for k in range(n)
-    ]  # fmt: skip
+    ]
     return b"".join(frames)
 
 
@@ -80,9 +88,11 @@ def bench_decode(n: int = 200_000, chunk: int = 300) -> None:
         unpack(plain, off + 6)
     base_s = time.perf_counter() - t0
     rate, base = n / codec_s, n / base_s
-    print(f"decode: codec {rate:,.0f} frames/s ({codec_s / n * 1e6:.2f} us/frame), "
-          f"bare struct baseline {base:,.0f} frames/s; codec/baseline time ratio "
-          f"{codec_s / base_s:.1f}x; headroom over 1.2 kHz: {rate / 1200:,.0f}x")  # fmt: skip
+    print(
+        f"decode: codec {rate:,.0f} frames/s ({codec_s / n * 1e6:.2f} us/frame), "
+        f"bare struct baseline {base:,.0f} frames/s; codec/baseline time ratio "
+        f"{codec_s / base_s:.1f}x; headroom over 1.2 kHz: {rate / 1200:,.0f}x"
+    )
 
 
 # --------------------------------------------------------------------------- 2. end to end
@@ -105,14 +115,30 @@ def subscriber(endpoint: str, robot_id: str, seconds: float) -> None:
                 gaps += 1
             first = seq if first is None else first
             last, count = seq, count + 1
-    print(json.dumps({"count": count, "first": first, "last": last, "gaps": gaps,
-                      "invalid": inbox.invalid, "dropped": inbox.dropped}), flush=True)  # fmt: skip
+    print(
+        json.dumps(
+            {
+                "count": count,
+                "first": first,
+                "last": last,
+                "gaps": gaps,
+                "invalid": inbox.invalid,
+                "dropped": inbox.dropped,
+            }
+        ),
+        flush=True,
+    )
     bus.close()
 
 
 def _spawn(args: list[str], env: dict[str, str]) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, *args], env={**os.environ, **env}, cwd=ROOT,
-                            stdout=subprocess.PIPE, text=True)  # fmt: skip
+    return subprocess.Popen(
+        [sys.executable, *args],
+        env={**os.environ, **env},
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _finish(proc: subprocess.Popen[str]) -> str:
@@ -122,8 +148,9 @@ def _finish(proc: subprocess.Popen[str]) -> str:
 
 
 def _start_subscriber(endpoint: str, robot_id: str) -> subprocess.Popen[str]:
-    sub = _spawn([__file__, "--role", "subscriber", "--endpoint", endpoint, "--robot", robot_id],
-                 {})  # fmt: skip
+    sub = _spawn(
+        [__file__, "--role", "subscriber", "--endpoint", endpoint, "--robot", robot_id], {}
+    )
     assert sub.stdout is not None and sub.stdout.readline().strip() == "ready"
     time.sleep(1.0)  # let zenoh declare the subscription to the publisher's peer
     return sub
@@ -141,30 +168,52 @@ def bench_publish_baseline(seconds: float) -> float:
         # Publish in 6-frame batches like the driver's 5 ms reads.
         target = int((time.monotonic() - w0) / period)
         while k < target:
-            pub.put(ForceSample(header=pub.header(), fx_n=1.0, fy_n=0.0, fz_n=0.0, mx_nm=0.0,
-                                my_nm=0.0, mz_nm=0.0, valid=True))  # fmt: skip
+            pub.put(
+                ForceSample(
+                    header=pub.header(),
+                    fx_n=1.0,
+                    fy_n=0.0,
+                    fz_n=0.0,
+                    mx_nm=0.0,
+                    my_nm=0.0,
+                    mz_nm=0.0,
+                    valid=True,
+                )
+            )
             k += 1
         time.sleep(0.005)
     cpu = (time.process_time() - c0) / (time.monotonic() - w0) * 100
     res = json.loads(_finish(sub).strip().splitlines()[-1])
     bus.close()
-    print(f"publish-only baseline: {k} published, subscriber got {res['count']} "
-          f"(gaps {res['gaps']}), CPU {cpu:.1f}% of one core")
+    print(
+        f"publish-only baseline: {k} published, subscriber got {res['count']} "
+        f"(gaps {res['gaps']}), CPU {cpu:.1f}% of one core"
+    )
     return cpu
 
 
 def bench_end_to_end(seconds: float) -> float:
     data_port, ctl_port = free_tcp_port(), free_tcp_port()
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    sim = _spawn(["-m", "services.leader_sensor.sim_device"], {
-        "LFR_CONFIG_DIR": str(ROOT / "config"), "LFR_ZENOH__CONNECT": "[]",
-        "LFR_ZENOH__LISTEN": '["tcp/127.0.0.1:0"]', "SIM_LEPTRINO_PORT": str(data_port),
-        "SIM_LEPTRINO_CONTROL_PORT": str(ctl_port), "LFR_ROBOT_ID": "benchsim"})  # fmt: skip
+    sim = _spawn(
+        ["-m", "services.sim_leptrino"],
+        {
+            "LFR_CONFIG_DIR": str(ROOT / "config"),
+            "LFR_ZENOH__CONNECT": "[]",
+            "LFR_ZENOH__LISTEN": '["tcp/127.0.0.1:0"]',
+            "SIM_LEPTRINO_PORT": str(data_port),
+            "SIM_LEPTRINO_CONTROL_PORT": str(ctl_port),
+            "LFR_ROBOT_ID": "benchsim",
+        },
+    )
     time.sleep(2.0)  # imports and bind
     bus = Bus.open(ZenohSettings(connect=(), listen=(endpoint,)), "bench", source="leader_sensor")
     sub = _start_subscriber(endpoint, "bench")
-    settings = LeaderSensorSettings(robot_id="bench", port=f"socket://127.0.0.1:{data_port}",
-                                    zenoh=ZenohSettings(connect=(), listen=()))  # fmt: skip
+    settings = LeaderSensorSettings(
+        robot_id="bench",
+        port=f"socket://127.0.0.1:{data_port}",
+        zenoh=ZenohSettings(connect=(), listen=()),
+    )
     stop = threading.Event()
     thread = threading.Thread(target=serve, args=(settings, bus, stop), daemon=True)
     thread.start()
@@ -184,9 +233,11 @@ def bench_end_to_end(seconds: float) -> float:
     # The zeroer withholds the first zero_samples - 1 frames; the last one is published zeroed.
     zeroing = settings.processing.zero_samples - 1
     lost = sent - zeroing - res["count"]
-    print(f"end to end: sim sent {sent} frames; subscriber received {res['count']} "
-          f"(+{zeroing} zeroing frames not published) -> lost {lost}; seq gaps {res['gaps']}; "
-          f"window {seconds:.0f} s; service CPU {cpu:.1f}% of one core")
+    print(
+        f"end to end: sim sent {sent} frames; subscriber received {res['count']} "
+        f"(+{zeroing} zeroing frames not published) -> lost {lost}; seq gaps {res['gaps']}; "
+        f"window {seconds:.0f} s; service CPU {cpu:.1f}% of one core"
+    )
     return cpu
 
 

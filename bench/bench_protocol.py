@@ -7,13 +7,15 @@ Prints frames/s, best of ``repeats`` runs interleaved across every variant (so a
 machine load hits them alike), for
 
 * baseline: struct.pack + struct.unpack of the same fields, no framing, no CRC, no checks;
-* before: ``services/gateway/protocol.py`` as of commit BEFORE_COMMIT (loaded with ``git
-  show``; skipped with a note when git or the commit is unavailable);
-* now: the working-tree ``services.gateway.protocol``;
+* before: ``services/gateway/protocol.py`` as of commit BEFORE_COMMIT, the last with COBS
+  written by hand (loaded with ``git show``; skipped with a note when git or the commit is
+  unavailable);
+* now: the working-tree ``services.gateway.protocol``, COBS from the ``cobs`` package;
 
-each as (a) ``encode()`` + ``Decoder.feed()`` one frame per call and (b) a 1000-frame stream
-per ``feed``. Target (issue 5): >= 100,000 frames/s for (a). Before timing, the two codecs
-are checked to produce identical bytes and identical decoded frames on the benchmark frames.
+each as (a) ``encode()`` + ``Decoder.feed()`` one frame per call and (b) a 1000-frame stream per
+``feed``. Target (docs/benchmarks.md): >= 100,000 frames/s for (a). Before timing, the two
+codecs are checked to produce identical bytes and identical decoded frames on the benchmark
+frames.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from typing import Any
 
 from services.gateway import protocol as now_codec
 
-BEFORE_COMMIT = "d9ae09181ced6e889aa10d94fab700f6f62a0319"  # the codec before this pass
+BEFORE_COMMIT = "939b4ba61ed45ad4b88e78d46b027ff00a62dfbd"  # the hand-written COBS
 CODEC_PATH = "services/gateway/protocol.py"
 REPO = Path(__file__).resolve().parent.parent
 Run = Callable[[int], None]
@@ -42,9 +44,12 @@ def load_before() -> ModuleType | None:
     """The codec at BEFORE_COMMIT as a separate module, or None if git cannot give it."""
     try:
         source = subprocess.run(
-            ["git", "show", f"{BEFORE_COMMIT}:{CODEC_PATH}"], cwd=REPO, check=True,
-            capture_output=True, text=True,
-        ).stdout  # fmt: skip
+            ["git", "show", f"{BEFORE_COMMIT}:{CODEC_PATH}"],
+            cwd=REPO,
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
     except (OSError, subprocess.CalledProcessError) as exc:
         print(f"(no 'before' codec: {exc})")
         return None
@@ -64,18 +69,53 @@ def motion(m: Any) -> Any:
 
 def telemetry(m: Any) -> Any:
     return m.TelemetryFrame(
-        (350, 8190, 1200, 65535), (0, 2, 0, 4), 249.5, -250.0, 120.0, 3.5,
-        m.OutriggerState.DEPLOYED, m.Fault.WATCHDOG_TRIPPED, 123456, 7,
-    )  # fmt: skip
+        (350, 8190, 1200, 65535),
+        (0, 2, 0, 4),
+        249.5,
+        -250.0,
+        120.0,
+        3.5,
+        m.OutriggerState.DEPLOYED,
+        m.Fault.WATCHDOG_TRIPPED,
+        123456,
+        7,
+    )
 
 
 CASES: list[tuple[str, Callable[[Any], Any], struct.Struct, tuple[object, ...]]] = [
-    ("MOTION_COMMAND", motion, struct.Struct("<BHffffBBH"),
-     (1, 7, 250.0, -250.0, 10.5, 0.0, 2, 0, 0)),
-    ("TELEMETRY", telemetry, struct.Struct("<BH4H4BffffBHIHH"),
-     (0x81, 7, 350, 8190, 1200, 65535, 0, 2, 0, 4, 249.5, -250.0, 120.0, 3.5, 2, 1, 123456,
-      7, 0)),
-]  # fmt: skip
+    (
+        "MOTION_COMMAND",
+        motion,
+        struct.Struct("<BHffffBBH"),
+        (1, 7, 250.0, -250.0, 10.5, 0.0, 2, 0, 0),
+    ),
+    (
+        "TELEMETRY",
+        telemetry,
+        struct.Struct("<BH4H4BffffBHIHH"),
+        (
+            0x81,
+            7,
+            350,
+            8190,
+            1200,
+            65535,
+            0,
+            2,
+            0,
+            4,
+            249.5,
+            -250.0,
+            120.0,
+            3.5,
+            2,
+            1,
+            123456,
+            7,
+            0,
+        ),
+    ),
+]
 
 
 def baseline(fmt: struct.Struct, fields: tuple[object, ...]) -> Run:
@@ -137,8 +177,10 @@ def main() -> None:
     codecs = {"now": now_codec} | ({"before": before} if before is not None else {})
     with open("/proc/loadavg") as f:
         load = f.read().split()[0]
-    print(f"{args.n} frames per run, best of {args.repeats} interleaved, "
-          f"Python {sys.version.split()[0]}, load average {load}")  # fmt: skip
+    print(
+        f"{args.n} frames per run, best of {args.repeats} interleaved, "
+        f"Python {sys.version.split()[0]}, load average {load}"
+    )
     for name, make, fmt, fields in CASES:
         if before is not None:
             check_same(before, make)
@@ -155,8 +197,10 @@ def main() -> None:
                 if f"{tag} {label}" not in rate:
                     continue
                 r = rate[f"{tag} {label}"]
-                line = (f"{name:15s} {tag:6s} encode+feed, {what} {r:12,.0f} /s  "
-                        f"({r / base:.3f} x baseline)")  # fmt: skip
+                line = (
+                    f"{name:15s} {tag:6s} encode+feed, {what} {r:12,.0f} /s  "
+                    f"({r / base:.3f} x baseline)"
+                )
                 if label == "single" and tag == "now":
                     line += f"  target >= 100,000: {'met' if r >= 100_000 else 'NOT met'}"
                 if tag == "now" and f"before {label}" in rate:

@@ -19,7 +19,7 @@ from pathlib import Path
 from mcap.writer import Writer
 
 from bench.bench_replay import sim_messages
-from services.recorder.sink import McapSink, SchemaSpec, SinkParams
+from mcapkit.sink import McapSink, SchemaSpec, SinkParams
 
 
 def _sink_run(directory: Path, messages: list[tuple[str, str, bytes, int, int]]) -> float:
@@ -28,9 +28,11 @@ def _sink_run(directory: Path, messages: list[tuple[str, str, bytes, int, int]])
     start_s = time.perf_counter()
     for key, schema_name, payload, log_ns, seq in messages:
         schema = schemas.get(schema_name) or schemas.setdefault(
-            schema_name, SchemaSpec(schema_name, '{"type": "object"}'))
-        sink.write(key, payload, log_time_ns=log_ns, publish_time_ns=log_ns, sequence=seq,
-                   schema=schema)
+            schema_name, SchemaSpec(schema_name, '{"type": "object"}')
+        )
+        sink.write(
+            key, payload, log_time_ns=log_ns, publish_time_ns=log_ns, sequence=seq, schema=schema
+        )
     sink.close()
     return time.perf_counter() - start_s
 
@@ -46,9 +48,10 @@ def _writer_run(path: Path, messages: list[tuple[str, str, bytes, int, int]]) ->
             if channel is None:
                 schema = writer.register_schema(schema_name, "jsonschema", b'{"type": "object"}')
                 channel = channels[key] = writer.register_channel(key, "json", schema)
-            writer.add_message(channel, log_time=log_ns, data=payload, publish_time=log_ns,
-                               sequence=seq)
-        writer.finish()  # type: ignore[no-untyped-call]
+            writer.add_message(
+                channel, log_time=log_ns, data=payload, publish_time=log_ns, sequence=seq
+            )
+        writer.finish()
     return time.perf_counter() - start_s
 
 
@@ -59,8 +62,10 @@ def main() -> None:
     args = parser.parse_args()
     messages = list(sim_messages(args.seconds))
     mean_bytes = sum(len(m[2]) for m in messages) / len(messages)
-    print(f"{len(messages)} messages ({args.seconds:.0f} s at sim rates), "
-          f"mean payload {mean_bytes:.0f} B")
+    print(
+        f"{len(messages)} messages ({args.seconds:.0f} s at sim rates), "
+        f"mean payload {mean_bytes:.0f} B"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         sink_s, writer_s = [], []
         for repeat in range(args.repeats):
@@ -71,8 +76,10 @@ def main() -> None:
     print(f"McapSink:        {n / best_sink:10.0f} msg/s  (best of {args.repeats})")
     print(f"mcap Writer:     {n / best_writer:10.0f} msg/s")
     print(f"sink / writer:   {best_writer / best_sink:10.2f} × the bare writer's throughput")
-    print(f"sim load:        {n / args.seconds:10.0f} msg/s → sink headroom "
-          f"{n / best_sink / (n / args.seconds):.0f}×")
+    print(
+        f"sim load:        {n / args.seconds:10.0f} msg/s → sink headroom "
+        f"{n / best_sink / (n / args.seconds):.0f}×"
+    )
 
 
 if __name__ == "__main__":

@@ -33,6 +33,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
+from mcapkit.sink import McapSink, SchemaSpec, SinkParams
 from schemas.messages import (
     ForceSample,
     IntentionEstimate,
@@ -42,8 +43,7 @@ from schemas.messages import (
     StepLength,
 )
 from schemas.topics import ESTIMATE, FORCE, MOTION_COMMAND, OBSTACLE, STEP_LENGTH
-from services.intention.cli import main as lfr
-from services.recorder.sink import McapSink, SchemaSpec, SinkParams
+from tools.estimate.cli import main as lfr
 
 T0_NS = 1_767_225_600_000_000_000
 ROBOT = "r1"
@@ -132,18 +132,33 @@ def _estimates(seconds: float) -> Iterator[tuple[int, str, str]]:
     # Ticks offset by 0.4 ms so they fall between force samples, as a real loop's would.
     for stamp_ns, i in _stamps(RATES_HZ["estimate"], seconds):
         now_ns = stamp_ns + 400_000
-        yield now_ns, "estimate", ESTIMATE_T.format(
-            s=now_ns, q=i, f=_newest(RATES_HZ["force"], now_ns),
-            st=_newest(RATES_HZ["step"], now_ns), o=_newest(RATES_HZ["obstacle"], now_ns),
+        yield (
+            now_ns,
+            "estimate",
+            ESTIMATE_T.format(
+                s=now_ns,
+                q=i,
+                f=_newest(RATES_HZ["force"], now_ns),
+                st=_newest(RATES_HZ["step"], now_ns),
+                o=_newest(RATES_HZ["obstacle"], now_ns),
+            ),
         )
 
 
 MODELS: dict[str, type[Message]] = {
-    "force": ForceSample, "step": StepLength, "obstacle": ObstacleState,
-    "estimate": IntentionEstimate, "command": MotionCommand,
+    "force": ForceSample,
+    "step": StepLength,
+    "obstacle": ObstacleState,
+    "estimate": IntentionEstimate,
+    "command": MotionCommand,
 }
-KEYS = {"force": FORCE.key(ROBOT), "step": STEP_LENGTH.key(ROBOT), "obstacle": OBSTACLE.key(ROBOT),
-        "estimate": ESTIMATE.key(ROBOT), "command": MOTION_COMMAND.key(ROBOT)}
+KEYS = {
+    "force": FORCE.key(ROBOT),
+    "step": STEP_LENGTH.key(ROBOT),
+    "obstacle": OBSTACLE.key(ROBOT),
+    "estimate": ESTIMATE.key(ROBOT),
+    "command": MOTION_COMMAND.key(ROBOT),
+}
 
 
 def check_templates() -> None:
@@ -155,14 +170,27 @@ def check_templates() -> None:
 
 def write_recording(directory: Path, seconds: float) -> Path:
     sink = McapSink(SinkParams(directory=directory, label="bench"))
-    schemas = {kind: SchemaSpec(m.__name__, json.dumps(m.model_json_schema()))
-               for kind, m in MODELS.items()}
-    streams = (_forces(seconds), _steps(seconds), _obstacles(seconds), _estimates(seconds),
-               _commands(seconds))
+    schemas = {
+        kind: SchemaSpec(m.__name__, json.dumps(m.model_json_schema()))
+        for kind, m in MODELS.items()
+    }
+    streams = (
+        _forces(seconds),
+        _steps(seconds),
+        _obstacles(seconds),
+        _estimates(seconds),
+        _commands(seconds),
+    )
     seqs = dict.fromkeys(MODELS, 0)
     for stamp_ns, kind, payload in heapq.merge(*streams):
-        sink.write(KEYS[kind], payload.encode(), log_time_ns=stamp_ns + HOP_NS,
-                   publish_time_ns=stamp_ns, sequence=seqs[kind], schema=schemas[kind])
+        sink.write(
+            KEYS[kind],
+            payload.encode(),
+            log_time_ns=stamp_ns + HOP_NS,
+            publish_time_ns=stamp_ns,
+            sequence=seqs[kind],
+            schema=schemas[kind],
+        )
         seqs[kind] += 1
     sink.close()
     return sink.stats.files[0]
@@ -228,8 +256,10 @@ def main() -> None:
         ("baseline: iter_messages + pydantic", validate_s),
     ):
         print(f"{name:36s} {elapsed_s:8.2f} s = {seconds / elapsed_s:7.1f}x real time")
-    print(f"lfr estimate -> CSV is {bare_s / csv_s:.2f}x the bare reader's speed and "
-          f"{validate_s / csv_s:.2f}x the straightforward decoder's")
+    print(
+        f"lfr estimate -> CSV is {bare_s / csv_s:.2f}x the bare reader's speed and "
+        f"{validate_s / csv_s:.2f}x the straightforward decoder's"
+    )
 
 
 if __name__ == "__main__":

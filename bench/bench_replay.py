@@ -20,8 +20,9 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from schemas.messages import ForceSample as Force
+from mcapkit.sink import McapSink, SchemaSpec, SinkParams
 from schemas.messages import (
+    Behavior,
     Header,
     IntentionEstimate,
     Message,
@@ -30,7 +31,7 @@ from schemas.messages import (
     RangeReadings,
     StepLength,
 )
-from services.recorder.sink import McapSink, SchemaSpec, SinkParams
+from schemas.messages import ForceSample as Force
 from services.replay.source import (
     Pacing,
     RecordedMessage,
@@ -41,32 +42,71 @@ from services.replay.source import (
 )
 
 T0_NS = 1_767_225_600_000_000_000
-RATES_HZ = {"leader/force": 1200, "leader/step_length": 30, "follower/ranges": 30,
-            "motion/command": 50, "intention/estimate": 5}
+RATES_HZ = {
+    "leader/force": 1200,
+    "leader/step_length": 30,
+    "follower/ranges": 30,
+    "motion/command": 50,
+    "intention/estimate": 5,
+}
 
 
 def _model(suffix: str, header: Header, i: int) -> Message:
     x = (i % 1000) / 1000.0
     if suffix == "leader/force":
-        return Force(header=header, fx_n=3.25 * x, fy_n=-1.5 + x, fz_n=0.125, mx_nm=0.01 * x,
-                     my_nm=-0.002, mz_nm=0.0005 * i % 7, valid=True)
+        return Force(
+            header=header,
+            fx_n=3.25 * x,
+            fy_n=-1.5 + x,
+            fz_n=0.125,
+            mx_nm=0.01 * x,
+            my_nm=-0.002,
+            mz_nm=0.0005 * i % 7,
+            valid=True,
+        )
     if suffix == "leader/step_length":
-        return StepLength(header=header, step_length_mm=350.0 + 100 * x, markers_found=2,
-                          valid=True)
+        return StepLength(
+            header=header, step_length_mm=350.0 + 100 * x, markers_found=2, valid=True
+        )
     if suffix == "follower/ranges":
-        sensors = tuple(RangeReading(position=p, range_mm=800 + i % 400, range_status=0,
-                                     distance_m=0.8 + (i % 400) / 1000)
-                        for p in ("front", "back", "left", "right"))
+        sensors = tuple(
+            RangeReading(
+                position=p,
+                range_mm=800 + i % 400,
+                range_status=0,
+                distance_m=0.8 + (i % 400) / 1000,
+            )
+            for p in ("front", "back", "left", "right")
+        )
         return RangeReadings(header=header, sensors=sensors)
     if suffix == "motion/command":
-        return MotionCommand(header=header, left_wheel_mps=0.2 * x, right_wheel_mps=0.2 * x,
-                             lift_mps=0.0, arm_mps=0.0, outrigger="hold", behavior="move",
-                             deadline_ns=header.stamp_ns + 200_000_000, estimate_seq=i // 10)
-    return IntentionEstimate(header=header, movement=x, arm=0.0, risk=0.1, movement_corrected=x,
-                             arm_corrected=0.0, risk_corrected=0.1, behavior="move",
-                             raw_behavior="move", stale=False, force_stamp_ns=header.stamp_ns,
-                             step_length_stamp_ns=header.stamp_ns,
-                             obstacle_stamp_ns=header.stamp_ns, oldest_input_age_s=0.03)
+        return MotionCommand(
+            header=header,
+            left_wheel_mps=0.2 * x,
+            right_wheel_mps=0.2 * x,
+            lift_mps=0.0,
+            arm_mps=0.0,
+            outrigger="hold",
+            behavior=Behavior.MOVE,
+            deadline_ns=header.stamp_ns + 200_000_000,
+            estimate_seq=i // 10,
+        )
+    return IntentionEstimate(
+        header=header,
+        movement=x,
+        arm=0.0,
+        risk=0.1,
+        movement_corrected=x,
+        arm_corrected=0.0,
+        risk_corrected=0.1,
+        behavior=Behavior.MOVE,
+        raw_behavior=Behavior.MOVE,
+        stale=False,
+        force_stamp_ns=header.stamp_ns,
+        step_length_stamp_ns=header.stamp_ns,
+        obstacle_stamp_ns=header.stamp_ns,
+        oldest_input_age_s=0.03,
+    )
 
 
 def sim_messages(seconds: float) -> Iterator[tuple[str, str, bytes, int, int]]:
@@ -88,8 +128,14 @@ def write_recording(directory: Path, seconds: float) -> Path:
     schemas: dict[str, SchemaSpec] = {}
     for key, name, payload, log_ns, seq in sim_messages(seconds):
         schema = schemas.get(name) or schemas.setdefault(name, SchemaSpec(name, "{}"))
-        sink.write(key, payload, log_time_ns=log_ns, publish_time_ns=log_ns - 150_000,
-                   sequence=seq, schema=schema)
+        sink.write(
+            key,
+            payload,
+            log_time_ns=log_ns,
+            publish_time_ns=log_ns - 150_000,
+            sequence=seq,
+            schema=schema,
+        )
     sink.close()
     return sink.stats.files[0]
 
@@ -138,8 +184,10 @@ def main() -> None:
     assert bare_n == source_n
     print(f"messages:           {source_n}")
     print(f"bare iter_messages: {bare_s:8.2f} s  = {seconds / bare_s:7.1f}× real time")
-    print(f"replay source:      {source_s:8.2f} s  = {seconds / source_s:7.1f}× real time "
-          f"({bare_s / source_s:.2f}× the bare reader's speed)")
+    print(
+        f"replay source:      {source_s:8.2f} s  = {seconds / source_s:7.1f}× real time "
+        f"({bare_s / source_s:.2f}× the bare reader's speed)"
+    )
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 """Resident memory of every service, each running as its own process doing its normal work.
 
-Phase 1 runs the whole simulated pipeline (services.common.sim_cmd.SIM_PIPELINE: both
+Phase 1 runs the whole simulated pipeline (tools.sim.SIM_PIPELINE: both
 simulators, leader_sensor, vision, gateway, intention, motion) plus the recorder, each as
 ``python -m <module>`` on loopback with a hub peer in this process, on free ports so it never
 collides with a running ``lfr sim``. Phase 2 replays the recording phase 1 made (looped, under
@@ -9,7 +9,7 @@ from /proc/PID/status and VmHWM (the kernel's peak RSS) is read at the end of th
 
 Baseline in the same run: ``kit_floor``, a process that imports the service kit
 (services.common.bus, pydantic, zenoh), opens a Bus on the same hub and idles: the RSS every
-service pays before its own code. Target (issue 2): VmHWM < 150 MB per service.
+service pays before its own code. Target (docs/benchmarks.md): VmHWM < 150 MB per service.
 
 For each service the heavy top-level packages it imports (numpy, cv2, matplotlib, simpful,
 mcap, zstandard, lz4, scipy, PIL) are listed from ``python -X importtime``, with the import
@@ -33,9 +33,9 @@ from pathlib import Path
 
 from schemas.topics import ESTIMATE
 from services.common.bus import Bus
-from services.common.run_cmd import SERVICES
 from services.common.settings import ZenohSettings
-from services.common.sim_cmd import SIM_PIPELINE
+from services.registry import BY_NAME
+from tools.sim import SIM_PIPELINE
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET_MB = 150.0
@@ -76,8 +76,9 @@ def status_kb(pid: int) -> dict[str, int]:
 def start(name: str, argv: list[str], env: dict[str, str], logs: Path) -> Child:
     log = logs / f"{name}.log"
     with log.open("wb") as out:
-        proc = subprocess.Popen([sys.executable, *argv], env=env, cwd=ROOT, stdout=out,
-                                stderr=subprocess.STDOUT)  # fmt: skip
+        proc = subprocess.Popen(
+            [sys.executable, *argv], env=env, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT
+        )
     return Child(name, argv[-1] if argv[0] == "-m" else "(kit floor)", proc, log)
 
 
@@ -106,8 +107,12 @@ def heavy_imports(module: str) -> tuple[list[str], str]:
     """Heavy top-level packages ``module`` imports, and the chain that imports matplotlib."""
     if not module.startswith("services"):
         return [], ""
-    run = subprocess.run([sys.executable, "-X", "importtime", "-c", f"import {module}"],
-                         cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+    run = subprocess.run(
+        [sys.executable, "-X", "importtime", "-c", f"import {module}"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     lines = [ln.split("|")[-1] for ln in run.stderr.splitlines() if ln.startswith("import time:")]
     names = [ln.strip() for ln in lines]
     found = sorted({n.split(".")[0] for n in names if n.split(".")[0] in HEAVY})
@@ -132,15 +137,22 @@ def _chain(lines: list[str], package: str) -> str:
 def pipeline_env(hub: str, robot: str, logs: Path) -> tuple[dict[str, str], dict[str, str]]:
     """The shared env (as lfr sim sets it) and per-service overrides on free ports."""
     follower, leptrino, control = free_port(), free_port(), free_port()
-    env = dict(os.environ, LFR_CONFIG_DIR=str(ROOT / "config"), LFR_ROBOT_ID=robot,
-               LFR_ZENOH__MODE="peer", LFR_ZENOH__CONNECT=f'["{hub}"]')  # fmt: skip
+    env = dict(
+        os.environ,
+        LFR_CONFIG_DIR=str(ROOT / "config"),
+        LFR_ROBOT_ID=robot,
+        LFR_ZENOH__MODE="peer",
+        LFR_ZENOH__CONNECT=f'["{hub}"]',
+    )
     per = {
-        "SIM_FOLLOWER_PORT": str(follower), "SIM_LEPTRINO_PORT": str(leptrino),
+        "SIM_FOLLOWER_PORT": str(follower),
+        "SIM_LEPTRINO_PORT": str(leptrino),
         "SIM_LEPTRINO_CONTROL_PORT": str(control),
-        "LEADER_SENSOR_PORT": f"socket://127.0.0.1:{leptrino}", "VISION_SOURCE": "sim:",
+        "LEADER_SENSOR_PORT": f"socket://127.0.0.1:{leptrino}",
+        "VISION_SOURCE": "sim:",
         "GATEWAY_PORT_URL": f"socket://127.0.0.1:{follower}",
         "RECORDER_SINK__DIRECTORY": str(logs / "recordings"),
-    }  # fmt: skip
+    }
     return env, per
 
 
@@ -149,9 +161,9 @@ def phase_live(hub: str, robot: str, logs: Path, seconds: float) -> tuple[list[C
     env |= per  # each variable names its service, so one env serves all
     children = [start("kit_floor", ["-c", KIT_FLOOR, hub], env, logs)]
     for p in SIM_PIPELINE:
-        children.append(start(p.name, ["-m", SERVICES.get(p.name, p.module)], env, logs))
+        children.append(start(p.name, ["-m", BY_NAME[p.name].main_module], env, logs))
         time.sleep(0.3)  # device servers bind before their drivers dial (as lfr sim does)
-    children.append(start("recorder", ["-m", SERVICES["recorder"]], env, logs))
+    children.append(start("recorder", ["-m", BY_NAME["recorder"].main_module], env, logs))
     try:
         return children, watch(children, seconds)
     finally:
@@ -163,9 +175,12 @@ def phase_replay(hub: str, logs: Path, seconds: float) -> tuple[list[Child], dic
     if not files:
         return [], {}
     env, _ = pipeline_env(hub, "rssreplay", logs)
-    env |= {"REPLAY_FILE": str(files[-1]), "REPLAY_LOOP": "true",
-            "REPLAY_TARGET_ROBOT_ID": "rssreplay"}  # fmt: skip
-    children = [start("replay", ["-m", SERVICES["replay"]], env, logs)]
+    env |= {
+        "REPLAY_FILE": str(files[-1]),
+        "REPLAY_LOOP": "true",
+        "REPLAY_TARGET_ROBOT_ID": "rssreplay",
+    }
+    children = [start("replay", ["-m", BY_NAME["replay"].main_module], env, logs)]
     try:
         return children, watch(children, seconds)
     finally:
@@ -190,11 +205,15 @@ def main() -> None:
     n_estimates = len(estimates.poll())
     replay, replay_kb = phase_replay(hub_ep, logs, args.seconds)
     hub.close()
-    print(f"RSS per service after {args.seconds:.0f} s of work (load {load0} -> {loadavg()}); "
-          f"target VmHWM < {TARGET_MB:.0f} MB; logs in {logs}")  # fmt: skip
+    print(
+        f"RSS per service after {args.seconds:.0f} s of work (load {load0} -> {loadavg()}); "
+        f"target VmHWM < {TARGET_MB:.0f} MB; logs in {logs}"
+    )
     print(f"pipeline alive check: {n_estimates} intention estimates reached the hub")
-    print(f"{'service':14s} {'VmRSS MB':>9s} {'max MB':>7s} {'VmHWM MB':>9s} {'vs floor':>9s} "
-          f"{'target':>7s}  heavy imports")  # fmt: skip
+    print(
+        f"{'service':14s} {'VmRSS MB':>9s} {'max MB':>7s} {'VmHWM MB':>9s} {'vs floor':>9s} "
+        f"{'target':>7s}  heavy imports"
+    )
     floor = live_kb.get("kit_floor", {}).get("VmHWM", 0) / 1024
     chains = []
     for c in live + replay:
@@ -209,8 +228,10 @@ def main() -> None:
             chains.append(f"{c.name}: {chain}")
         ratio = f"{hwm / floor:8.2f}x" if floor else "       -"
         verdict = "ok" if hwm < TARGET_MB else "OVER"
-        print(f"{c.name:14s} {rss:9.1f} {peak:7.1f} {hwm:9.1f} {ratio:>9s} {verdict:>7s}  "
-              f"{', '.join(heavy) or '-'}")  # fmt: skip
+        print(
+            f"{c.name:14s} {rss:9.1f} {peak:7.1f} {hwm:9.1f} {ratio:>9s} {verdict:>7s}  "
+            f"{', '.join(heavy) or '-'}"
+        )
     for chain in chains:
         print(f"matplotlib import chain, {chain}")
 

@@ -10,7 +10,7 @@ run on the same simulated frames (two markers, noise, lighting; a third set adds
 in opposite corners, the worst case for the cropped labelling), interleaved, in the same
 process with ``cv2.setNumThreads(1)``; the best of ``R`` repeats is reported, since the
 machines here are shared and only the ratio between the two is meaningful.
-Targets (issue 4): ≥ 300 fps, overhead ≤ 1.5× the baseline.
+Targets (docs/benchmarks.md): ≥ 300 fps, overhead ≤ 1.5× the baseline.
 """
 
 from __future__ import annotations
@@ -31,11 +31,17 @@ SWEEP = Scenario.model_validate(
         "name": "bench_sweep",
         "noise": {"step_length_mm": 2.0},
         "segments": [
-            {"label": "sweep", "duration_s": 10.0, "intention": "move",
-             "force_n": [0, 0, 0], "step_length_mm": 60.0, "step_length_end_mm": 700.0},
+            {
+                "label": "sweep",
+                "duration_s": 10.0,
+                "intention": "move",
+                "force_n": [0, 0, 0],
+                "step_length_mm": 60.0,
+                "step_length_end_mm": 700.0,
+            },
         ],
     }
-)  # fmt: skip
+)
 
 
 def baseline(params: StepLengthParams) -> Callable[[np.ndarray], object]:
@@ -72,9 +78,11 @@ def compare(label: str, params: StepLengthParams, frames: list[np.ndarray], repe
         pipe.append(seconds_per_frame(pipe_fn, frames))
         mask.append(seconds_per_frame(mask_fn, frames))
     b, p, m = min(base), min(pipe), min(mask)
-    print(f"{label:<34} baseline {1 / b:6.0f} fps   measure {1 / p:6.0f} fps   "
-          f"overhead {p / b:4.2f}x   [us/frame: baseline {b * 1e6:.0f}, measure {p * 1e6:.0f}"
-          f" of which HSV mask {m * 1e6:.0f}]")  # fmt: skip
+    print(
+        f"{label:<34} baseline {1 / b:6.0f} fps   measure {1 / p:6.0f} fps   "
+        f"overhead {p / b:4.2f}x   [us/frame: baseline {b * 1e6:.0f}, measure {p * 1e6:.0f}"
+        f" of which HSV mask {m * 1e6:.0f}]"
+    )
 
 
 def main() -> None:
@@ -83,8 +91,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7, help="passes; the best is kept")
     args = parser.parse_args()
     cv2.setNumThreads(1)
-    print(f"OpenCV {cv2.__version__}, threads {cv2.getNumThreads()}, 640x480, "
-          f"{args.frames} frames x {args.repeats} repeats (best pass)")  # fmt: skip
+    print(
+        f"OpenCV {cv2.__version__}, threads {cv2.getNumThreads()}, 640x480, "
+        f"{args.frames} frames x {args.repeats} repeats (best pass)"
+    )
 
     red_camera = SimCamera(SWEEP, SimCameraParams(), seed=0)
     red = [red_camera.frame_at(10.0 * k / args.frames).frame_bgr for k in range(args.frames)]

@@ -1,6 +1,6 @@
 """Soak: the whole sim pipeline at full rates for a while, memory and end-to-end counts.
 
-Starts the processes of ``lfr sim`` (services/common/sim_cmd.py: sim_leptrino, sim_follower,
+Starts the processes of ``lfr sim`` (tools/sim.py: sim_leptrino, sim_follower,
 leader_sensor, vision, gateway, intention, motion) natively on loopback, each as
 ``python -m <module>``, around a hub peer in this process on a free port, with free ports
 for the simulated devices and a fresh robot id, so it runs beside a user's ``lfr sim``.
@@ -47,7 +47,7 @@ from schemas.topics import (
 )
 from services.common.bus import Bus, Inbox
 from services.common.settings import ZenohSettings
-from services.common.sim_cmd import SIM_PIPELINE, available, stop_all
+from tools.sim import Endpoints, available, pipeline, stop_all
 
 
 def free_tcp_port() -> int:
@@ -57,8 +57,15 @@ def free_tcp_port() -> int:
         return int(sock.getsockname()[1])
 
 
-KEYS: tuple[Topic[Any], ...] = (FORCE, STEP_LENGTH, RANGES, OBSTACLE, FOLLOWER_STATE,
-                                ESTIMATE, MOTION_COMMAND)  # fmt: skip
+KEYS: tuple[Topic[Any], ...] = (
+    FORCE,
+    STEP_LENGTH,
+    RANGES,
+    OBSTACLE,
+    FOLLOWER_STATE,
+    ESTIMATE,
+    MOTION_COMMAND,
+)
 RSS_GROWTH_LIMIT = 0.05
 
 
@@ -93,36 +100,48 @@ class KeyCount:
         self.seqs_by_source[source] = seq
 
 
-def child_env(endpoint: str, robot_id: str, ports: dict[str, int]) -> dict[str, str]:
+def child_env(endpoint: str, robot_id: str) -> dict[str, str]:
+    """What every child shares: the robot id and the soak's own zenoh endpoint."""
     env = dict(os.environ)
-    env.update(LFR_ROBOT_ID=robot_id, LFR_ZENOH__MODE="peer",
-               LFR_ZENOH__CONNECT=f'["{endpoint}"]', LFR_LOG_LEVEL="WARNING",
-               SIM_LEPTRINO_PORT=str(ports["leptrino"]),
-               SIM_LEPTRINO_CONTROL_PORT=str(ports["control"]),
-               SIM_FOLLOWER_PORT=str(ports["follower"]))  # fmt: skip
+    env.update(
+        LFR_ROBOT_ID=robot_id,
+        LFR_ZENOH__MODE="peer",
+        LFR_ZENOH__CONNECT=f'["{endpoint}"]',
+        LFR_LOG_LEVEL="WARNING",
+    )
     return env
 
 
-def start(env: dict[str, str], ports: dict[str, int], logs: Path | None = None,
-          files: ExitStack | None = None) -> dict[str, subprocess.Popen[bytes]]:  # fmt: skip
-    """Start the pipeline; with ``logs``, each child's stderr goes to ``logs/<name>.log``
-    (``files`` then owns the open log files)."""
-    urls = {"LEADER_SENSOR_PORT": f"socket://127.0.0.1:{ports['leptrino']}",
-            "GATEWAY_PORT_URL": f"socket://127.0.0.1:{ports['follower']}"}  # fmt: skip
+def start(
+    env: dict[str, str],
+    ports: dict[str, int],
+    logs: Path | None = None,
+    files: ExitStack | None = None,
+) -> dict[str, subprocess.Popen[bytes]]:
+    """Start the pipeline on the simulators' ``ports`` (as ``lfr sim`` builds it); with
+    ``logs``, each child's stderr goes to ``logs/<name>.log`` (``files`` owns the files)."""
+    endpoints = Endpoints(
+        leptrino=ports["leptrino"], leptrino_control=ports["control"], follower=ports["follower"]
+    )
     children = {}
-    for proc in available(SIM_PIPELINE):
-        extra = {k: urls.get(k, v) for k, v in proc.env}
+    for proc in available(pipeline(endpoints)):
         stderr = None
         if logs is not None and files is not None:
             stderr = files.enter_context((logs / f"{proc.name}.log").open("wb"))
-        children[proc.name] = subprocess.Popen([sys.executable, "-m", proc.module],
-                                               env=env | extra, stderr=stderr)  # fmt: skip
+        children[proc.name] = subprocess.Popen(
+            [sys.executable, "-m", proc.module], env=env | dict(proc.env), stderr=stderr
+        )
         time.sleep(0.3)  # device servers bind before their drivers dial
     return children
 
 
-def count(inboxes: dict[str, Inbox[Any]], counts: dict[str, KeyCount], seconds: float,
-          children: dict[str, subprocess.Popen[bytes]], bus: Bus) -> str | None:  # fmt: skip
+def count(
+    inboxes: dict[str, Inbox[Any]],
+    counts: dict[str, KeyCount],
+    seconds: float,
+    children: dict[str, subprocess.Popen[bytes]],
+    bus: Bus,
+) -> str | None:
     """Count until ``seconds`` pass; the name of a child that exited, if any did."""
     end = time.monotonic() + seconds
     while time.monotonic() < end:
@@ -136,8 +155,14 @@ def count(inboxes: dict[str, Inbox[Any]], counts: dict[str, KeyCount], seconds: 
     return None
 
 
-def report(rss0: dict[str, int], rss1: dict[str, int], counts: dict[str, KeyCount],
-           dropped: int, seconds: float, max_drop_share: float) -> bool:  # fmt: skip
+def report(
+    rss0: dict[str, int],
+    rss1: dict[str, int],
+    counts: dict[str, KeyCount],
+    dropped: int,
+    seconds: float,
+    max_drop_share: float,
+) -> bool:
     ok = True
     print(f"{'service':<14}{'RSS start':>12}{'RSS end':>12}{'growth':>9}")
     for name in rss0:
@@ -150,8 +175,10 @@ def report(rss0: dict[str, int], rss1: dict[str, int], counts: dict[str, KeyCoun
         block = topic_by_suffix(key).qos.block
         allowed = 0 if block else max_drop_share * (c.received + c.lost)
         ok &= c.lost <= allowed and c.out_of_order == 0 and c.received > 0
-        print(f"{key:<22}{'BLOCK' if block else 'DROP':>6}{c.received:>10}"
-              f"{c.received / seconds:>9.1f}{c.lost:>7}{c.out_of_order:>11}")  # fmt: skip
+        print(
+            f"{key:<22}{'BLOCK' if block else 'DROP':>6}{c.received:>10}"
+            f"{c.received / seconds:>9.1f}{c.lost:>7}{c.out_of_order:>11}"
+        )
     print(f"\nsubscriber inbox overflows: {dropped}")
     return ok and dropped == 0
 
@@ -160,14 +187,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=60.0, help="counted time [s]")
     parser.add_argument("--warmup", type=float, default=10.0, help="before counting [s]")
-    parser.add_argument("--max-drop-share", type=float, default=0.001,
-                        help="loss allowed on keys whose QoS drops [fraction]")  # fmt: skip
+    parser.add_argument(
+        "--max-drop-share",
+        type=float,
+        default=0.001,
+        help="loss allowed on keys whose QoS drops [fraction]",
+    )
     args = parser.parse_args(argv)
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     robot_id = "soak" + uuid.uuid4().hex[:6]
     ports = {"leptrino": free_tcp_port(), "control": free_tcp_port(), "follower": free_tcp_port()}
     hub = Bus.open(ZenohSettings(mode="peer", connect=(), listen=(endpoint,)), robot_id, "soak")
-    children = start(child_env(endpoint, robot_id, ports), ports)
+    children = start(child_env(endpoint, robot_id), ports)
     try:
         inboxes = {t.suffix: hub.subscribe(t, capacity=1_000_000) for t in KEYS}
         dead = count(inboxes, {k: KeyCount() for k in inboxes}, args.warmup, children, hub)
@@ -187,8 +218,12 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         stop_all(list(children.values()))
         hub.close()
-    print("soak: PASS" if ok else "soak: FAIL (targets: RSS growth < 5 %, nothing lost on BLOCK "
-          f"keys, at most {args.max_drop_share:.2%} on DROP keys)")  # fmt: skip
+    print(
+        "soak: PASS"
+        if ok
+        else "soak: FAIL (targets: RSS growth < 5 %, nothing lost on BLOCK "
+        f"keys, at most {args.max_drop_share:.2%} on DROP keys)"
+    )
     return 0 if ok else 1
 
 

@@ -1,4 +1,4 @@
-# recorder service: everything under lfr/<robot_id>/ into MCAP (services/recorder/sink.py).
+# recorder service: everything under lfr/<robot_id>/ into MCAP (mcapkit/sink.py).
 keys: "**"
 profile: ""                      # run profile written to the metadata (sim, hardware, replay)
 sink:

@@ -4,6 +4,7 @@
 # Called by `make firmware-sim`; safe to run by hand. Needs root (or sudo) to install.
 # The AVR toolchain itself comes from scripts/install-firmware-deps.sh (`make firmware`).
 set -eu
+. "$(dirname "$0")/lib/apt.sh"
 missing=""
 [ -f /usr/include/simavr/sim_avr.h ] || missing="$missing libsimavr-dev"
 command -v simavr >/dev/null 2>&1 || missing="$missing simavr"
@@ -14,12 +15,5 @@ if [ -z "$missing" ]; then
         || echo '?') found, nothing to do"
     exit 0
 fi
-SUDO=""
-if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-echo "install-simavr-deps: installing$missing"
-# Another installer may hold the dpkg lock (the firmware toolchain installs at the same time):
-# wait for it rather than fail.
-$SUDO apt-get -o DPkg::Lock::Timeout=300 update -q
-# shellcheck disable=SC2086
-$SUDO env DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=300 install -y -q \
-    --no-install-recommends $missing
+# shellcheck disable=SC2086 # one word per package
+apt_install install-simavr-deps $missing

@@ -39,7 +39,7 @@
 set -euo pipefail
 
 DEFAULT_IDENTITIES=(router intention motion gateway leader_sensor vision recorder operator
-                    monitor sim_follower sim_leptrino)
+                    monitor sim_follower sim_leptrino viz)
 OUT=certs
 DAYS=365
 ROUTER_SAN=""

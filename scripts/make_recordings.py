@@ -38,7 +38,7 @@ class RecordingFailed(Exception):
 
 def lfr(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "services.cli", *args],
+        [sys.executable, "-m", "tools.cli", *args],
         cwd=REPO,
         capture_output=True,
         text=True,
@@ -50,11 +50,15 @@ def record_once(name: str, directory: Path, start_delay_s: float) -> Path | None
     """One ``lfr sim`` run; the recorded file, or None when the run did not play it whole."""
     done = lfr(
         "sim",
-        "--scenario", str(REPO / "config" / "scenarios" / f"{name}.yaml"),
-        "--record", str(directory),
-        "--force-decimation", str(FORCE_DECIMATION),
-        "--start-delay", str(start_delay_s),
-    )  # fmt: skip
+        "--scenario",
+        str(REPO / "config" / "scenarios" / f"{name}.yaml"),
+        "--record",
+        str(directory),
+        "--force-decimation",
+        str(FORCE_DECIMATION),
+        "--start-delay",
+        str(start_delay_s),
+    )
     files = sorted(directory.glob(f"{name}_*.mcap"))
     if done.returncode != 0 or len(files) != 1:
         notes = [line for line in done.stderr.splitlines() if line.startswith("lfr sim")]

@@ -30,33 +30,64 @@ def cobs(data: bytes) -> bytes:
 
 def body_of(kind: str, seq: int, f: dict[str, Any]) -> bytes:
     if kind == "motion":
-        data = struct.pack("<BHffffBB", 0x01, seq, f["left_wheel_mm_s"], f["right_wheel_mm_s"],
-                           f["lift_mm_s"], f["arm_mm_s"], f["outrigger"], f["flags"])  # fmt: skip
+        data = struct.pack(
+            "<BHffffBB",
+            0x01,
+            seq,
+            f["left_wheel_mm_s"],
+            f["right_wheel_mm_s"],
+            f["lift_mm_s"],
+            f["arm_mm_s"],
+            f["outrigger"],
+            f["flags"],
+        )
     elif kind == "stop":
         data = struct.pack("<BHB", 0x02, seq, f["reason"])
     elif kind == "ready":
         data = struct.pack("<BHB", 0x82, seq, f["protocol_version"])
     else:
         data = struct.pack(
-            "<BH4H4BffffBHIH", 0x81, seq, *f["ranges_mm"], *f["range_status"],
-            f["left_wheel_mm_s"], f["right_wheel_mm_s"], f["lift_position_mm"],
-            f["arm_position_mm"], f["outrigger"], f["faults"], f["uptime_ms"],
+            "<BH4H4BffffBHIH",
+            0x81,
+            seq,
+            *f["ranges_mm"],
+            *f["range_status"],
+            f["left_wheel_mm_s"],
+            f["right_wheel_mm_s"],
+            f["lift_position_mm"],
+            f["arm_position_mm"],
+            f["outrigger"],
+            f["faults"],
+            f["uptime_ms"],
             f["last_command_seq"],
-        )  # fmt: skip
+        )
     return data + crc(data)
 
 
 def motion(l: float, r: float, lift: float, arm: float, o: int = 0, fl: int = 0) -> dict[str, Any]:  # noqa: E741
-    return {"left_wheel_mm_s": l, "right_wheel_mm_s": r, "lift_mm_s": lift, "arm_mm_s": arm,
-            "outrigger": o, "flags": fl}  # fmt: skip
+    return {
+        "left_wheel_mm_s": l,
+        "right_wheel_mm_s": r,
+        "lift_mm_s": lift,
+        "arm_mm_s": arm,
+        "outrigger": o,
+        "flags": fl,
+    }
 
 
 def telemetry(**kw: Any) -> dict[str, Any]:
     base: dict[str, Any] = {
-        "ranges_mm": [0, 0, 0, 0], "range_status": [0, 0, 0, 0], "left_wheel_mm_s": 0.0,
-        "right_wheel_mm_s": 0.0, "lift_position_mm": 0.0, "arm_position_mm": 0.0,
-        "outrigger": 0, "faults": 0, "uptime_ms": 0, "last_command_seq": 0,
-    }  # fmt: skip
+        "ranges_mm": [0, 0, 0, 0],
+        "range_status": [0, 0, 0, 0],
+        "left_wheel_mm_s": 0.0,
+        "right_wheel_mm_s": 0.0,
+        "lift_position_mm": 0.0,
+        "arm_position_mm": 0.0,
+        "outrigger": 0,
+        "faults": 0,
+        "uptime_ms": 0,
+        "last_command_seq": 0,
+    }
     base.update(kw)
     return base
 
@@ -72,18 +103,52 @@ FRAMES: list[tuple[str, str, int, dict[str, Any]]] = [
     ("stop_emergency", "stop", 0x0100, {"reason": 2}),
     ("stop_shutdown", "stop", 0xFFFE, {"reason": 3}),
     ("ready_golden", "ready", 0, {"protocol_version": 1}),
-    ("telemetry_golden", "telemetry", 0x1234, telemetry(
-        ranges_mm=[350, 8190, 1200, 65535], range_status=[0, 2, 0, 4], left_wheel_mm_s=249.5,
-        right_wheel_mm_s=-250.0, lift_position_mm=120.0, arm_position_mm=3.5, outrigger=2,
-        faults=0x0001, uptime_ms=123456, last_command_seq=7)),
-    ("telemetry_boot", "telemetry", 1, telemetry(
-        ranges_mm=[65535, 65535, 8191, 8190], range_status=[5, 5, 2, 2], faults=0x0841,
-        last_command_seq=0xFFFF)),
-    ("telemetry_reset_bits", "telemetry", 0xABCD, telemetry(
-        ranges_mm=[1, 2, 3, 4], range_status=[0, 1, 3, 255], left_wheel_mm_s=-0.25,
-        right_wheel_mm_s=1000.0, lift_position_mm=300.0, arm_position_mm=-2.0, outrigger=3,
-        faults=0x0FFF, uptime_ms=0xFFFFFFFF, last_command_seq=0x8000)),
-]  # fmt: skip
+    (
+        "telemetry_golden",
+        "telemetry",
+        0x1234,
+        telemetry(
+            ranges_mm=[350, 8190, 1200, 65535],
+            range_status=[0, 2, 0, 4],
+            left_wheel_mm_s=249.5,
+            right_wheel_mm_s=-250.0,
+            lift_position_mm=120.0,
+            arm_position_mm=3.5,
+            outrigger=2,
+            faults=0x0001,
+            uptime_ms=123456,
+            last_command_seq=7,
+        ),
+    ),
+    (
+        "telemetry_boot",
+        "telemetry",
+        1,
+        telemetry(
+            ranges_mm=[65535, 65535, 8191, 8190],
+            range_status=[5, 5, 2, 2],
+            faults=0x0841,
+            last_command_seq=0xFFFF,
+        ),
+    ),
+    (
+        "telemetry_reset_bits",
+        "telemetry",
+        0xABCD,
+        telemetry(
+            ranges_mm=[1, 2, 3, 4],
+            range_status=[0, 1, 3, 255],
+            left_wheel_mm_s=-0.25,
+            right_wheel_mm_s=1000.0,
+            lift_position_mm=300.0,
+            arm_position_mm=-2.0,
+            outrigger=3,
+            faults=0x0FFF,
+            uptime_ms=0xFFFFFFFF,
+            last_command_seq=0x8000,
+        ),
+    ),
+]
 
 TYPES = {"motion": 0x01, "stop": 0x02, "telemetry": 0x81, "ready": 0x82}
 
@@ -107,32 +172,74 @@ def rejected() -> list[dict[str, Any]]:
         ("cobs_code_past_end", bytes([0x02, 0x01, 0x05, 0x01, 0x00]), "bad_cobs", "bad_cobs"),
         ("crc_flip", bytes(flipped), "bad_crc", "bad_crc"),
         ("short_body", wire_of(b"\x01\x02\x03\x04"), "bad_length", "bad_length"),
-        ("motion_payload_17", raw_chunk(struct.pack("<BH", 1, 9) + bytes(17)),
-         "bad_length", "bad_length"),
+        (
+            "motion_payload_17",
+            raw_chunk(struct.pack("<BH", 1, 9) + bytes(17)),
+            "bad_length",
+            "bad_length",
+        ),
         ("stop_payload_2", raw_chunk(struct.pack("<BHBB", 2, 9, 0, 0)), "bad_length", "bad_length"),
-        ("unknown_type_03", raw_chunk(struct.pack("<BHB", 3, 9, 0)),
-         "unknown_type", "unknown_type"),
-        ("motion_outrigger_3", raw_chunk(struct.pack("<BHffffBB", 1, 9, 0, 0, 0, 0, 3, 0)),
-         "bad_value", "bad_value"),
-        ("motion_reserved_flag", raw_chunk(struct.pack("<BHffffBB", 1, 9, 0, 0, 0, 0, 0, 4)),
-         "bad_value", "bad_value"),
-        ("motion_nan", raw_chunk(struct.pack("<BHffffBB", 1, 9, nan, 0, 0, 0, 0, 0)),
-         "bad_value", "bad_value"),
-        ("motion_inf", raw_chunk(struct.pack("<BHffffBB", 1, 9, 0, 0, 0, float("-inf"), 0, 0)),
-         "bad_value", "bad_value"),
-        ("motion_over_10000", raw_chunk(struct.pack("<BHffffBB", 1, 9, 0, 10000.001, 0, 0, 0, 0)),
-         "bad_value", "bad_value"),
+        (
+            "unknown_type_03",
+            raw_chunk(struct.pack("<BHB", 3, 9, 0)),
+            "unknown_type",
+            "unknown_type",
+        ),
+        (
+            "motion_outrigger_3",
+            raw_chunk(struct.pack("<BHffffBB", 1, 9, 0, 0, 0, 0, 3, 0)),
+            "bad_value",
+            "bad_value",
+        ),
+        (
+            "motion_reserved_flag",
+            raw_chunk(struct.pack("<BHffffBB", 1, 9, 0, 0, 0, 0, 0, 4)),
+            "bad_value",
+            "bad_value",
+        ),
+        (
+            "motion_nan",
+            raw_chunk(struct.pack("<BHffffBB", 1, 9, nan, 0, 0, 0, 0, 0)),
+            "bad_value",
+            "bad_value",
+        ),
+        (
+            "motion_inf",
+            raw_chunk(struct.pack("<BHffffBB", 1, 9, 0, 0, 0, float("-inf"), 0, 0)),
+            "bad_value",
+            "bad_value",
+        ),
+        (
+            "motion_over_10000",
+            raw_chunk(struct.pack("<BHffffBB", 1, 9, 0, 10000.001, 0, 0, 0, 0)),
+            "bad_value",
+            "bad_value",
+        ),
         ("stop_reason_4", raw_chunk(struct.pack("<BHB", 2, 9, 4)), "bad_value", "bad_value"),
-        ("telemetry_reserved_fault", wire_of(body_of("telemetry", 3, telemetry(faults=0x1000))),
-         "bad_value", "unknown_type"),
-        ("telemetry_outrigger_4", wire_of(body_of("telemetry", 3, telemetry(outrigger=4))),
-         "bad_value", "unknown_type"),
-        ("ready_wrong_direction", wire_of(body_of("ready", 0, {"protocol_version": 1})),
-         None, "unknown_type"),  # type: ignore[list-item]
+        (
+            "telemetry_reserved_fault",
+            wire_of(body_of("telemetry", 3, telemetry(faults=0x1000))),
+            "bad_value",
+            "unknown_type",
+        ),
+        (
+            "telemetry_outrigger_4",
+            wire_of(body_of("telemetry", 3, telemetry(outrigger=4))),
+            "bad_value",
+            "unknown_type",
+        ),
+        (
+            "ready_wrong_direction",
+            wire_of(body_of("ready", 0, {"protocol_version": 1})),
+            None,
+            "unknown_type",
+        ),  # type: ignore[list-item]
         ("overflow_65", bytes([0x41]) * 65 + b"\x00", "overflow", "overflow"),
-    ]  # fmt: skip
-    return [{"name": n, "wire": w.hex(), "host_reason": h, "follower_reason": fo}
-            for n, w, h, fo in cases]  # fmt: skip
+    ]
+    return [
+        {"name": n, "wire": w.hex(), "host_reason": h, "follower_reason": fo}
+        for n, w, h, fo in cases
+    ]
 
 
 def streams(frames: dict[str, bytes]) -> list[dict[str, Any]]:
@@ -141,11 +248,22 @@ def streams(frames: dict[str, bytes]) -> list[dict[str, Any]]:
     overrun = bytes([0x42]) * 100
     out = []
 
-    def add(name: str, data: bytes, host: list[str], host_rej: dict[str, int],
-            fol: list[str], fol_rej: dict[str, int]) -> None:  # fmt: skip
-        out.append({"name": name, "wire": data.hex(),
-                    "host": {"frames": host, "rejected": host_rej},
-                    "follower": {"frames": fol, "rejected": fol_rej}})  # fmt: skip
+    def add(
+        name: str,
+        data: bytes,
+        host: list[str],
+        host_rej: dict[str, int],
+        fol: list[str],
+        fol_rej: dict[str, int],
+    ) -> None:
+        out.append(
+            {
+                "name": name,
+                "wire": data.hex(),
+                "host": {"frames": host, "rejected": host_rej},
+                "follower": {"frames": fol, "rejected": fol_rej},
+            }
+        )
 
     add(
         "two_frames_and_empty",
@@ -183,9 +301,14 @@ def streams(frames: dict[str, bytes]) -> list[dict[str, Any]]:
         ["motion_golden"],
         {"unknown_type": 1},
     )
-    add("bad_stop_is_obeyed_by_follower", raw_chunk(struct.pack("<BHB", 2, 0x0042, 9)) + m,
-        ["motion_golden"], {"bad_value": 1}, ["stop_emergency_0042", "motion_golden"],
-        {"bad_value": 1})  # fmt: skip
+    add(
+        "bad_stop_is_obeyed_by_follower",
+        raw_chunk(struct.pack("<BHB", 2, 0x0042, 9)) + m,
+        ["motion_golden"],
+        {"bad_value": 1},
+        ["stop_emergency_0042", "motion_golden"],
+        {"bad_value": 1},
+    )
     return out
 
 
@@ -197,8 +320,17 @@ def main() -> int:
         wire = wire_of(body)
         assert len(wire) <= 64 + 1
         wires[name] = wire
-        frames_out.append({"name": name, "kind": kind, "type": TYPES[kind], "seq": seq,
-                           "fields": f, "body": body.hex(), "wire": wire.hex()})  # fmt: skip
+        frames_out.append(
+            {
+                "name": name,
+                "kind": kind,
+                "type": TYPES[kind],
+                "seq": seq,
+                "fields": f,
+                "body": body.hex(),
+                "wire": wire.hex(),
+            }
+        )
     doc = {
         "description": "Golden vectors of the lfr host<->follower serial protocol version 1 "
         "(docs/protocol.md). wire = COBS(body) + 00. rejected: chunks and the reject reason of "
