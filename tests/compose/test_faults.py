@@ -26,7 +26,8 @@ What each case asserts, all timed on message stamps (every container shares the 
   watchdog); a leader-side fault makes the estimate stale, so motion sends emergency-stop
   commands.
 * **stays stopped** until the fault is undone, and the wheels never turn on a command older
-  than the watchdog.
+  than the watchdog. sim/truth drops towards a starved test (QoS DROP): where the test missed
+  more than 0.2 s of it, the pose on both sides of the gap must be the same.
 * **no late command reaches the follower**: the gateway forwards a command only while
   ``now <= deadline_ns`` (services/gateway/link.py) and counts the rest in ``dropped_late``
   (follower/link DeviceStatus). Commands held back by a pause or a cut arrive late and must
@@ -48,6 +49,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import os
 import re
 import subprocess
@@ -94,7 +96,11 @@ FAULT_S = 2.0  # how long each fault lasts
 # 5 Hz estimate (+0.2 s), motion brakes at 2 m/s² from the sim's speeds (+0.3 s), and a starved
 # host may run each of those late (+0.2 s).
 FAULT_TO_STOP_MAX_S = 1.2
-MAX_TRUTH_GAP_S = 0.2  # sim/truth runs at 100 Hz; a longer silence is unobserved time
+# sim/truth runs at 100 Hz; across a longer silence the pose must not change by more than
+# this (a still body's pose is constant; wheels that turned even briefly move it further).
+MAX_TRUTH_GAP_S = 0.2
+UNSEEN_MOVE_M = 0.001
+UNSEEN_TURN_RAD = math.radians(0.2)
 LINK_STATUS_PERIOD_S = 1.0  # config/gateway.yaml status_period_s
 # Commands in flight at each end of a forwarded/received comparison: a status is stamped at
 # the start of the gateway's loop turn that forwards, and the truth sample nearest to it may
@@ -226,7 +232,7 @@ def _last_command_ns(truth: SimTruth) -> int | None:
     return None if age is None else truth.header.stamp_ns - round(age * 1e9)
 
 
-def _wait_until_moving(obs: Observer, timeout_s: float = 90.0) -> None:
+def _wait_until_moving(obs: Observer, stack: Compose, timeout_s: float = 90.0) -> None:
     """Until the last 5 truth samples (50 ms) show the wheels turning on fresh commands."""
 
     def moving() -> bool:
@@ -238,7 +244,15 @@ def _wait_until_moving(obs: Observer, timeout_s: float = 90.0) -> None:
         )
 
     if not obs.until(moving, timeout_s):
-        raise AssertionError(f"the simulated follower did not move within {timeout_s} s")
+        raise AssertionError(
+            f"the simulated follower did not move within {timeout_s} s: {_last_seen(obs)}\n"
+            + _log_tails(stack)
+        )
+
+
+def _log_tails(stack: Compose, lines: int = 15) -> str:
+    """The last lines each container logged, for a failure message."""
+    return stack.run("logs", "--no-color", "--tail", str(lines), check=False).stdout
 
 
 # --- faults --------------------------------------------------------------------------------
@@ -345,19 +359,41 @@ def _stop(obs: Observer, fault_ns: int, restore_ns: int) -> Stop:
     )
 
 
-def _assert_observed_until(obs: Observer, stop: Stop, restore_ns: int) -> None:
-    """The still samples cover the rest of the fault without a gap (nothing unseen)."""
-    stamps = (
-        [stop.still.header.stamp_ns]
-        + [
-            t.header.stamp_ns
-            for t in obs.truths
-            if stop.still.header.stamp_ns < t.header.stamp_ns <= restore_ns
-        ]
-        + [restore_ns]
+def _assert_still_throughout(obs: Observer, stop: Stop, restore_ns: int) -> None:
+    """The follower did not move from the stop to the restore, seen or unseen.
+
+    sim/truth drops towards a starved subscriber (QoS DROP), so the test may miss a stretch of
+    it. A stretch without samples longer than MAX_TRUTH_GAP_S is accepted only when the pose
+    on both sides is the same: wheels that turned in it would have moved or turned the body.
+    An unseen stretch up to the restore is closed by the first sample after it, if that sample
+    still had no command made after the restore (one that had may move the body legitimately).
+    """
+    seen = [
+        stop.still,
+        *(t for t in obs.truths if stop.still.header.stamp_ns < t.header.stamp_ns <= restore_ns),
+    ]
+    for a, b in itertools.pairwise(seen):
+        _assert_unmoved_across(a, b)
+    tail_s = (restore_ns - seen[-1].header.stamp_ns) / 1e9
+    if tail_s <= MAX_TRUTH_GAP_S:
+        return
+    after = next(iter(obs.truths_after(restore_ns)), None)
+    assert after is not None and (_last_command_ns(after) or 0) <= restore_ns, (
+        f"sim/truth went unseen for the last {tail_s:.3f} s of the fault"
     )
-    gap_s = max((b - a) / 1e9 for a, b in itertools.pairwise(stamps))
-    assert gap_s <= MAX_TRUTH_GAP_S, f"sim/truth went silent for {gap_s:.3f} s during the fault"
+    _assert_unmoved_across(seen[-1], after)
+
+
+def _assert_unmoved_across(a: SimTruth, b: SimTruth) -> None:
+    gap_s = (b.header.stamp_ns - a.header.stamp_ns) / 1e9
+    if gap_s <= MAX_TRUTH_GAP_S:
+        return
+    moved_m = math.hypot(b.x_m - a.x_m, b.y_m - a.y_m)
+    turned_rad = abs(math.remainder(b.heading_rad - a.heading_rad, math.tau))
+    assert moved_m <= UNSEEN_MOVE_M and turned_rad <= UNSEEN_TURN_RAD, (
+        f"sim/truth went unseen for {gap_s:.3f} s during the fault, and the follower moved"
+        f" {moved_m * 1e3:.1f} mm and turned {math.degrees(turned_rad):.2f} deg in it"
+    )
 
 
 def _assert_never_on_an_old_command(truths: list[SimTruth]) -> None:
@@ -500,10 +536,19 @@ def _missing(obs: Observer, restore_ns: int) -> str:
     return (
         f"{len(fresh)} estimates since the restore ({sum(not e.stale for e in fresh)} fresh;"
         f" last stale reason {fresh[-1].stale_reason if fresh else '-'!r}),"
-        f" {sum(c.header.stamp_ns > restore_ns for c in obs.commands)} commands,"
-        f" last truth {obs.truths[-1] if obs.truths else None},"
-        f" last link {obs.links[-1] if obs.links else None}"
+        f" {sum(c.header.stamp_ns > restore_ns for c in obs.commands)} commands; {_last_seen(obs)}"
     )
+
+
+def _last_seen(obs: Observer) -> str:
+    """The newest message on each judged key, for a failure message: which stage holds still."""
+    newest = (
+        ("estimate", obs.estimates),
+        ("command", obs.commands),
+        ("truth", obs.truths),
+        ("link", obs.links),
+    )
+    return "; ".join(f"last {name} {seen[-1] if seen else None}" for name, seen in newest)
 
 
 @dataclass(frozen=True)
@@ -581,7 +626,7 @@ def test_fault_stops_the_follower_and_the_pipeline_resumes(
     target = _target(stack, victim, fault)
     ip_before = _leader_ip(target) if fault == "cut" else ""
     obs.reset()
-    _wait_until_moving(obs)
+    _wait_until_moving(obs, stack)
     fault_ns = time.time_ns()
     restore_ns = 0
     try:
@@ -621,8 +666,9 @@ def test_fault_stops_the_follower_and_the_pipeline_resumes(
         f"\n{figures.case}: wheels stopped {figures.stop_s * 1e3:.0f} ms after the last valid"
         f" command ({figures.fault_to_stop_s * 1e3:.0f} ms after the fault took effect, docker"
         f" {(in_effect_ns - fault_ns) / 1e9:.2f} s to inject it); resumed in"
-        f" {figures.resume_s:.2f} s ({resumed}); docker restore {docker_s:.2f} s, first own"
-        f" message {figures.first_own_s:.2f} s; gateway dropped_late +{late}; forwarded"
+        f" {figures.resume_s:.2f} s ({resumed or _missing(obs, restore_ns)}); docker restore"
+        f" {docker_s:.2f} s, first own message {figures.first_own_s:.2f} s; gateway"
+        f" dropped_late +{late}; forwarded"
         f" {figures.forwarded}, follower received {figures.received}"
     )
 
@@ -635,7 +681,7 @@ def test_fault_stops_the_follower_and_the_pipeline_resumes(
     assert stop.after_fault_s <= FAULT_TO_STOP_MAX_S, (
         f"{case}: the wheels came to rest {stop.after_fault_s:.3f} s after the fault took effect"
     )
-    _assert_observed_until(obs, stop, restore_ns)
+    _assert_still_throughout(obs, stop, restore_ns)
     _assert_never_on_an_old_command(obs.truths_after(fault_ns))
     _assert_no_backlog_move(obs, stop, restore_ns)
     assert accounts, f"{case}: no pair of link statuses to account commands with"
