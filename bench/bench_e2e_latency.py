@@ -24,13 +24,14 @@ The bare chain: three processes, source → relay → relay → TCP → this pro
 payload of the same size at 1.2 kHz with raw zenoh (a FIFO subscriber and a put per sample,
 no validation), measured in the same run.
 
-    python bench/bench_e2e_latency.py [--seconds 20]
+    python -m bench.bench_e2e_latency [--seconds 20] [--omit vision] [--sensor-batch-ms 0.5]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import socket
 import subprocess
@@ -38,14 +39,16 @@ import sys
 import threading
 import time
 import uuid
+from multiprocessing.connection import Connection
 
 import numpy as np
 import zenoh
 
 from schemas.topics import FORCE, MOTION_COMMAND
-from services.common.bus import Bus, zenoh_config
+from services.common.bus import Bus, RawSample, zenoh_config
 from services.common.settings import ZenohSettings
 from services.gateway import protocol as pr
+from services.sim_leptrino.service import BATCH_S
 from tools.sim import stop_all
 
 
@@ -120,7 +123,9 @@ class Follower:
                 conn.sendall(pr.encode(tm, seq))
 
 
-def pipeline_env(endpoint: str, robot_id: str, follower_port: int) -> dict[str, str]:
+def pipeline_env(
+    endpoint: str, robot_id: str, follower_port: int, sensor_batch_s: float
+) -> dict[str, str]:
     leptrino, control = free_tcp_port(), free_tcp_port()
     env = dict(os.environ)
     env.update(
@@ -130,6 +135,7 @@ def pipeline_env(endpoint: str, robot_id: str, follower_port: int) -> dict[str, 
         LFR_ZENOH__CONNECT=f'["{endpoint}"]',
         SIM_LEPTRINO_PORT=str(leptrino),
         SIM_LEPTRINO_CONTROL_PORT=str(control),
+        SIM_LEPTRINO_BATCH_S=str(sensor_batch_s),
         LEADER_SENSOR_PORT=f"socket://127.0.0.1:{leptrino}",
         VISION_SOURCE="sim:",
         GATEWAY_PORT_URL=f"socket://127.0.0.1:{follower_port}",
@@ -143,38 +149,69 @@ def spawn(args: list[str], env: dict[str, str]) -> subprocess.Popen[bytes]:
     return proc
 
 
-def run_pipeline(seconds: float, warmup_s: float) -> dict[str, np.ndarray]:
+def follower_process(conn: Connection) -> None:
+    """A Follower in a process of its own: its port, then its MOTION arrival times on request.
+
+    Its own process, so the arrival stamps wait for no lock of this one (the bench's
+    subscribers would hold this process's GIL while they collect).
+    """
+    follower = Follower()
+    conn.send(follower.port)
+    conn.recv()  # clear: the warm-up is over
+    follower.motion_ns.clear()
+    conn.recv()  # collect
+    follower.stop.set()
+    conn.send(list(follower.motion_ns))
+
+
+def _headers(samples: list[RawSample]) -> tuple[np.ndarray, np.ndarray]:
+    """(header stamps, receive times) of raw samples, parsed after the window."""
+    stamps = [json.loads(s.payload)["header"]["stamp_ns"] for s in samples]
+    return np.array(stamps, dtype=np.int64), np.array([s.recv_ns for s in samples], np.int64)
+
+
+def run_pipeline(
+    seconds: float, warmup_s: float, omit: tuple[str, ...] = (), sensor_batch_s: float = BATCH_S
+) -> dict[str, np.ndarray]:
     endpoint, robot_id = f"tcp/127.0.0.1:{free_tcp_port()}", "lat" + uuid.uuid4().hex[:6]
     hub = Bus.open(ZenohSettings(mode="peer", connect=(), listen=(endpoint,)), robot_id, "bench")
-    follower = Follower()
-    env = pipeline_env(endpoint, robot_id, follower.port)
-    children = [spawn(["-m", m], env) for m in PIPELINE]
-    forces = hub.subscribe(FORCE, capacity=1_000_000)
-    commands = hub.subscribe(MOTION_COMMAND, capacity=100_000)
-    f_stamp: list[int] = []
-    f_recv: list[int] = []
-    c_stamp: list[int] = []
+    spawned = multiprocessing.get_context("spawn")  # no fork of a process running zenoh
+    ours, theirs = spawned.Pipe()
+    follower = spawned.Process(target=follower_process, args=(theirs,), daemon=True)
+    follower.start()
+    env = pipeline_env(endpoint, robot_id, ours.recv(), sensor_batch_s)
+    children = [spawn(["-m", m], env) for m in PIPELINE if m.removeprefix("services.") not in omit]
+    # Raw, and decoded only after the window: the receive times are taken in the zenoh
+    # callback, which waits for this process's GIL while anything here holds it.
+    forces = hub.subscribe_raw(hub.key(FORCE), capacity=1_000_000)
+    commands = hub.subscribe_raw(hub.key(MOTION_COMMAND), capacity=100_000)
+    f_seen: list[RawSample] = []
+    c_seen: list[RawSample] = []
     try:
         time.sleep(warmup_s)
         forces.poll(), commands.poll()
-        follower.motion_ns.clear()
+        ours.send("clear")
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            hub.wait(0.05)
-            for r in forces.poll():
-                f_stamp.append(r.msg.header.stamp_ns)
-                f_recv.append(r.recv_ns)
-            c_stamp += [r.msg.header.stamp_ns for r in commands.poll()]
-        written = list(follower.motion_ns)
+            time.sleep(0.05)
+            f_seen += forces.poll()
+            c_seen += commands.poll()
+        ours.send("collect")
+        written = ours.recv()
     finally:
-        follower.stop.set()
+        follower.join(5.0)
         stop_all(children)
         hub.close()
-    return figures(np.array(f_stamp), np.array(f_recv), np.array(c_stamp), np.array(written))
+    (f_stamp, f_recv), (c_stamp, c_recv) = _headers(f_seen), _headers(c_seen)
+    return figures(f_stamp, f_recv, c_stamp, np.array(written, dtype=np.int64), c_recv)
 
 
 def figures(
-    f_stamp: np.ndarray, f_recv: np.ndarray, c_stamp: np.ndarray, written: np.ndarray
+    f_stamp: np.ndarray,
+    f_recv: np.ndarray,
+    c_stamp: np.ndarray,
+    written: np.ndarray,
+    c_recv: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     if len(f_stamp) < 100 or len(c_stamp) < 10 or len(written) < 10:
         raise SystemExit(
@@ -185,6 +222,9 @@ def figures(
     ci = np.searchsorted(c_stamp, written, side="right") - 1
     ok = ci >= 0
     cmd, wr = c_stamp[ci[ok]], written[ok]
+    split = {}
+    if c_recv is not None:  # the command path in two: motion -> bus, then the gateway's part
+        split = {"command to bus": (c_recv - c_stamp) / 1e6}
     fi = np.searchsorted(f_stamp, cmd, side="right") - 1  # newest force before the tick
     ok2 = fi >= 0
     cmd, wr, fi = cmd[ok2], wr[ok2], fi[ok2]
@@ -201,6 +241,7 @@ def figures(
         "reaction": reaction / 1e6,
         "force hop": hop / 1e6,
         "command path": (wr - cmd) / 1e6,
+        **split,
     }
 
 
@@ -297,9 +338,24 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--warmup", type=float, default=6.0)
+    parser.add_argument(
+        "--omit",
+        action="append",
+        default=[],
+        choices=["vision"],
+        help="leave a service out, to see what its CPU costs the path (without vision the"
+        " estimate goes stale and motion's emergency-stop commands take the same path)",
+    )
+    parser.add_argument(
+        "--sensor-batch-ms",
+        type=float,
+        default=BATCH_S * 1e3,
+        help="how often the simulated sensor writes the frames due [ms] (its default: in"
+        " batches as over USB, stamped back to their sampling times; 0.5: about one per write)",
+    )
     args = parser.parse_args(argv)
     bare = run_bare(args.seconds, 2.0)
-    ours = run_pipeline(args.seconds, args.warmup)
+    ours = run_pipeline(args.seconds, args.warmup, tuple(args.omit), args.sensor_batch_ms / 1e3)
     print(f"{'figure [ms]':<34}{'n':>8}{'p50':>9}{'p99':>9}{'max':>9}")
     print(_row("bare chain (2 zenoh + 1 TCP hop)", bare))
     for name, ms in ours.items():

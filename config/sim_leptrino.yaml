@@ -6,6 +6,7 @@ scenario: scenarios/sim_default.yaml   # relative to the config dir
 host: 127.0.0.1                        # 0.0.0.0 under compose (SIM_LEPTRINO_HOST)
 port: 5760
 control_port: 5761
+batch_s: 0.002                         # frames due go out every 2 ms, a few at a time, as over USB
 device:
   rate_hz: 1200.0          # SPEC-PFS080 output rate
   rated_force_n: 500.0     # OPENRDC's ratings for the FFS055YA501U6

@@ -123,6 +123,12 @@ class SimLeptrinoSettings(ServiceSettings):
         ge=0,
         description="Unix time [ns] of scenario time 0, shared by the simulators; None: loop phase",
     )
+    batch_s: float = Field(
+        default=BATCH_S,
+        gt=0,
+        le=0.1,
+        description="Frames due go out every batch_s [s], in batches as over USB",
+    )
     device: SimSensorParams = Field(default_factory=SimSensorParams, description="Device model")
 
 
@@ -136,7 +142,7 @@ def serve(settings: SimLeptrinoSettings, bus: Bus, stop: threading.Event) -> Non
         # Start where the looping session stands on the wall clock, like the other simulators.
         device = SimSensor(scenario, settings.device, loop_phase_s(scenario, time.time_ns()))
         s = settings
-        server = SimServer(device, s.host, s.port, s.control_port, BATCH_S, s.scenario_start_ns)
+        server = SimServer(device, s.host, s.port, s.control_port, s.batch_s, s.scenario_start_ns)
     except OSError as exc:
         raise DeviceUnavailable(f"cannot listen on {settings.host}: {exc}") from exc
     log.info("serving %s, control port %d", server.url, server.control_port)
