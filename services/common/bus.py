@@ -22,6 +22,7 @@ import logging
 import threading
 import time
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
@@ -173,6 +174,21 @@ class Inbox(_Inbox[Received[M]]):
         """Poll, then return the newest valid message ever received (or None)."""
         self.poll()
         return self.last
+
+
+def sleep_decoding(
+    inboxes: Sequence[Inbox[Any]], stop: threading.Event, until_s: float, poll_s: float
+) -> None:
+    """Sleep until ``until_s`` (monotonic), decoding what reaches ``inboxes`` every ``poll_s``.
+
+    For a fixed-rate loop that reads its inboxes with :meth:`Inbox.latest`: its tick then
+    finds a few messages queued instead of a whole period's (24 forces at 50 Hz), so the time
+    from the tick to its output is the loop's work, not the decoding of a backlog. Every
+    message is still validated, and an invalid one counted.
+    """
+    while (left_s := until_s - time.monotonic()) > 0 and not stop.wait(min(left_s, poll_s)):
+        for inbox in inboxes:
+            inbox.poll()
 
 
 class Publisher(Generic[M]):

@@ -16,7 +16,7 @@ from pydantic import Field
 
 from schemas.freshness import DEFAULT_CLOCK_TOLERANCE_S
 from schemas.topics import ESTIMATE, FORCE, MISOPERATION, OBSTACLE, STEP_LENGTH
-from services.common.bus import Bus
+from services.common.bus import Bus, sleep_decoding
 from services.common.clock import now_ns
 from services.common.runner import main_for
 from services.common.settings import ConfigError, ServiceSettings, resolve_config_file
@@ -32,6 +32,7 @@ PUBLISHES = (ESTIMATE, MISOPERATION)
 
 class IntentionSettings(ServiceSettings):
     rate_hz: float = Field(default=5.0, gt=0, le=2000, description="Estimate rate [Hz]")
+    input_poll_s: float = Field(default=0.01, gt=0, le=1, description="Input decode period [s]")
     max_input_age_s: float = Field(
         default=0.5, gt=0, description="Inputs older than this give a stale stop [s]"
     )
@@ -91,7 +92,7 @@ def serve(settings: IntentionSettings, bus: Bus, stop: threading.Event) -> None:
         if result.episode is not None:
             episodes.put(episode_message(episodes.header(result.episode.end_ns), result.episode))
         next_s = max(next_s + period_s, time.monotonic() - period_s)  # no catch-up bursts
-        stop.wait(max(0.0, next_s - time.monotonic()))
+        sleep_decoding((forces, steps, obstacles), stop, next_s, settings.input_poll_s)
 
 
 main = main_for(NAME, IntentionSettings, serve)

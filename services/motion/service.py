@@ -6,8 +6,8 @@ Publishes:  motion/command (MotionCommand) every 1/``rate_hz`` s (50 Hz default)
             ``deadline_ns = stamp + params.command_deadline_s``. It keeps publishing when its
             inputs stop: a stale or missing estimate gives all-zero commands, so the gateway
             and the follower see a live stream that says "stand still".
-Config:     config/motion.yaml (``rate_hz``, ``follower_state_max_age_s``, ``params``:
-            MotionParams).
+Config:     config/motion.yaml (``rate_hz``, ``follower_state_max_age_s``, ``input_poll_s``,
+            ``params``: MotionParams). Between ticks it decodes arriving inputs.
 
 ``emergency_stop`` is set on the command when the generator stopped for a stale estimate or
 a time-to-collision below the threshold; a plain ``stop`` behavior brakes on the
@@ -31,7 +31,7 @@ from schemas.messages import (
     ObstacleState,
 )
 from schemas.topics import ESTIMATE, FOLLOWER_STATE, FORCE, MOTION_COMMAND, OBSTACLE
-from services.common.bus import Bus, Inbox, Publisher
+from services.common.bus import Bus, Inbox, Publisher, sleep_decoding
 from services.common.clock import now_ns
 from services.common.runner import main_for
 from services.common.settings import ServiceSettings
@@ -49,6 +49,7 @@ class MotionSettings(ServiceSettings):
     follower_state_max_age_s: float = Field(
         default=0.5, gt=0, description="Older follower/state is not trusted for outriggers [s]"
     )
+    input_poll_s: float = Field(default=0.002, gt=0, le=0.1, description="Input decode period [s]")
     params: gen.MotionParams = Field(
         default_factory=gen.MotionParams, description="Motion generator parameters"
     )
@@ -107,6 +108,7 @@ class _Inputs:
         self.forces: Inbox[ForceSample] = bus.subscribe(FORCE, capacity=64)
         self.obstacles: Inbox[ObstacleState] = bus.subscribe(OBSTACLE, capacity=16)
         self.states: Inbox[FollowerState] = bus.subscribe(FOLLOWER_STATE, capacity=16)
+        self.inboxes = (self.estimates, self.forces, self.obstacles, self.states)
 
     def step(
         self, state: gen.GeneratorState, now: int, settings: MotionSettings
@@ -138,7 +140,7 @@ def serve(settings: MotionSettings, bus: Bus, stop: threading.Event) -> None:
         out.put(to_command(sp, out, est_seq))
         # Fixed-rate schedule on the monotonic clock; after a stall, skip missed ticks.
         next_s = max(next_s + period_s, time.monotonic())
-        stop.wait(max(0.0, next_s - time.monotonic()))
+        sleep_decoding(inputs.inboxes, stop, next_s, settings.input_poll_s)
 
 
 main = main_for(NAME, MotionSettings, serve)

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import threading
+import time
 from typing import Any
 
 from schemas.messages import ForceSample, StepLength
 from schemas.topics import FORCE, STEP_LENGTH
+from services.common.bus import sleep_decoding
 from tests.helpers import wait_for
 
 
@@ -69,3 +72,32 @@ def test_publisher_rejects_wrong_model(make_bus):
         assert "ForceSample" in str(exc)
     else:
         raise AssertionError("a StepLength was published on leader/force")
+
+
+def test_sleep_decoding_decodes_while_waiting_and_returns_on_time_or_stop(make_bus):
+    sub_bus, pub_bus = make_bus("sub"), make_bus("pub")
+    inbox = sub_bus.subscribe(FORCE)
+    pub = pub_bus.publisher(FORCE)
+    wait_for(lambda: pub.put(_force(pub, -1.0)) or inbox.poll())
+    stop = threading.Event()
+
+    def publish_during_the_sleep() -> None:
+        for i in range(20):
+            pub.put(_force(pub, float(i)))
+            time.sleep(0.005)
+
+    sender = threading.Thread(target=publish_during_the_sleep)
+    start_s = time.monotonic()
+    sender.start()
+    sleep_decoding([inbox], stop, start_s + 0.5, 0.01)
+    slept_s = time.monotonic() - start_s
+    sender.join()
+    # Everything sent while it slept was decoded by it: nothing left queued, the newest kept.
+    assert 0.5 <= slept_s < 1.5
+    assert inbox.pending() == 0 and inbox.last is not None and inbox.last.msg.fx_n == 19.0
+    assert inbox.invalid == 0
+
+    threading.Timer(0.05, stop.set).start()
+    start_s = time.monotonic()
+    sleep_decoding([inbox], stop, start_s + 10.0, 0.01)
+    assert time.monotonic() - start_s < 5.0, "a set stop ends the sleep"
