@@ -1,7 +1,7 @@
 # motion service: the motion generator (services/motion/generator.py) at a fixed rate.
 rate_hz: 50.0                   # motion/command rate [Hz]
 follower_state_max_age_s: 0.5   # older follower/state is not trusted for the outriggers [s]
-input_poll_s: 0.002             # between ticks, decode arriving inputs this often [s]
+input_poll_s: 0.005             # between ticks, decode arriving inputs this often [s]
 params:
   dead_band_n: 2.0              # force dead band [N]
   forward_gain_mps_per_n: 0.02  # forward speed per newton beyond the dead band

@@ -49,7 +49,7 @@ class MotionSettings(ServiceSettings):
     follower_state_max_age_s: float = Field(
         default=0.5, gt=0, description="Older follower/state is not trusted for outriggers [s]"
     )
-    input_poll_s: float = Field(default=0.002, gt=0, le=0.1, description="Input decode period [s]")
+    input_poll_s: float = Field(default=0.005, gt=0, le=0.1, description="Input decode period [s]")
     params: gen.MotionParams = Field(
         default_factory=gen.MotionParams, description="Motion generator parameters"
     )
