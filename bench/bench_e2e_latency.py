@@ -1,9 +1,10 @@
 """End-to-end latency: a force sample from leader_sensor to the command bytes out of the gateway.
 
 Every service runs in its own process on loopback (sim_leptrino at 1.2 kHz, leader_sensor,
-vision, intention, motion, gateway); this process is the follower (a TCP server speaking
-docs/protocol.md: READY, telemetry at 30 Hz, and a receive time stamp on every MOTION frame)
-and a subscriber to leader/force and motion/command. One clock (the host's) stamps all.
+vision, intention, motion, gateway); a child process of this one is the follower (a TCP
+server speaking docs/protocol.md: READY, telemetry at 30 Hz, and a receive time stamp on
+every MOTION frame), and this one subscribes to leader/force and motion/command, raw, decoding
+them after the window. One clock (the host's) stamps all.
 
 What "from a force sample to the command's bytes" means here. Motion does not react to a
 force sample: it computes a command every 20 ms (50 Hz) from the newest force it holds, and
