@@ -50,11 +50,12 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import zenoh
 
+from bench import bench_hops as hops
 from bench.bench_e2e_latency import free_tcp_port
 from bench.soak import KeyCount
 from schemas.messages import (
@@ -65,7 +66,6 @@ from schemas.messages import (
     IntentionEstimate,
     Message,
     MotionCommand,
-    ObstacleReading,
     ObstacleState,
     RangeReading,
     RangeReadings,
@@ -84,6 +84,8 @@ from schemas.topics import (
 from services.common.bus import Bus, Publisher, RawInbox, RawSample
 from services.common.settings import ZenohSettings
 from tools.sim import stop_all
+
+M = TypeVar("M", bound=Message)
 
 REPO = Path(__file__).resolve().parent.parent
 ROUTER_CONFIG = REPO / "config" / "zenoh" / "router.json5"
@@ -122,26 +124,16 @@ def ranges(h: Header) -> RangeReadings:
     return RangeReadings(header=h, sensors=_sensors())
 
 
+def _with_header(msg: M, h: Header) -> M:
+    return msg.model_copy(update={"header": h})
+
+
 def obstacle(h: Header) -> ObstacleState:
-    readings = tuple(
-        ObstacleReading(position=r.position, distance_m=r.distance_m, approach_velocity_mps=0.0)
-        for r in _sensors()
-    )
-    return ObstacleState(header=h, sensors=readings)
+    return _with_header(hops.obstacles(h.stamp_ns), h)
 
 
 def follower_state(h: Header) -> FollowerState:
-    return FollowerState(
-        header=h,
-        left_wheel_mps=0.05,
-        right_wheel_mps=0.11,
-        lift_position_m=0.0,
-        arm_position_m=0.0,
-        outriggers_deployed=False,
-        watchdog_tripped=False,
-        fault_bits=0,
-        uptime_ms=120_000,
-    )
+    return _with_header(hops.follower(h.stamp_ns), h)
 
 
 def command(h: Header) -> MotionCommand:
@@ -159,22 +151,7 @@ def command(h: Header) -> MotionCommand:
 
 
 def estimate(h: Header) -> IntentionEstimate:
-    return IntentionEstimate(
-        header=h,
-        movement=0.71,
-        arm=0.12,
-        risk=0.05,
-        movement_corrected=0.68,
-        arm_corrected=0.1,
-        risk_corrected=0.05,
-        behavior=Behavior.MOVE,
-        raw_behavior=Behavior.MOVE,
-        stale=False,
-        force_stamp_ns=h.stamp_ns - 1_000_000,
-        step_length_stamp_ns=h.stamp_ns - 20_000_000,
-        obstacle_stamp_ns=h.stamp_ns - 15_000_000,
-        oldest_input_age_s=0.02,
-    )
+    return _with_header(hops.estimate(h.stamp_ns, h.seq), h)
 
 
 Build = Callable[[Header], Message]
