@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-import yaml
 
 from schemas.messages import Behavior, MotionCommand
 from schemas.topics import FOLLOWER_LINK, MOTION_COMMAND, SIM_TRUTH
@@ -34,7 +33,13 @@ from services.sim_follower.service import SimFollowerSettings, serve
 from services.sim_follower.simavr_body import SimavrBody
 from services.sim_follower.simavr_process import Harness
 from services.sim_follower.simavr_service import run
-from tests.firmware.simavr_helpers import HARNESS, REPO, build_firmware, build_harness
+from tests.firmware.simavr_helpers import (
+    HARNESS,
+    REPO,
+    build_firmware,
+    build_harness,
+    write_open_world,
+)
 from tests.helpers import free_tcp_port, peer_settings, running, wait_for
 
 WATCHDOG_S = 0.25
@@ -64,22 +69,7 @@ def robot_id() -> str:
 
 @pytest.fixture
 def open_world(tmp_path: Path) -> Path:
-    scenario = {
-        "name": "open",
-        "segments": [
-            {
-                "label": "stop",
-                "duration_s": 60.0,
-                "intention": "stop",
-                "force_n": [0, 0, 0],
-                "step_length_mm": 100.0,
-            }
-        ],
-        "world": {"walls": [{"x0_m": 50, "y0_m": -50, "x1_m": 50, "y1_m": 50}]},
-    }
-    path = tmp_path / "open.yaml"
-    path.write_text(yaml.safe_dump(scenario))
-    return path
+    return write_open_world(tmp_path)
 
 
 def gateway(hub: str, robot_id: str, port: int) -> subprocess.Popen[bytes]:

@@ -10,14 +10,13 @@ import time
 from pathlib import Path
 
 import pytest
-import yaml
 
 from schemas.topics import SIM_TRUTH
 from services.common.bus import Bus
 from services.common.settings import ZenohSettings
 from services.gateway import protocol as pr
 from services.sim_follower.service import SimFollowerSettings, serve
-from tests.firmware.simavr_helpers import HARNESS, build_firmware, build_harness
+from tests.firmware.simavr_helpers import HARNESS, build_firmware, build_harness, write_open_world
 from tests.helpers import free_tcp_port, peer_settings, running, wait_for
 
 
@@ -48,24 +47,7 @@ def pump(sock: socket.socket, dec: pr.Decoder, out: list[pr.Decoded], seconds: f
 
 
 def test_ready_per_connection_and_a_flood_is_dropped_not_obeyed(elf: Path, tmp_path: Path) -> None:
-    scenario = tmp_path / "open.yaml"
-    scenario.write_text(
-        yaml.safe_dump(
-            {
-                "name": "open",
-                "segments": [
-                    {
-                        "label": "stop",
-                        "duration_s": 60.0,
-                        "intention": "stop",
-                        "force_n": [0, 0, 0],
-                        "step_length_mm": 100.0,
-                    }
-                ],
-                "world": {"walls": [{"x0_m": 50, "y0_m": -50, "x1_m": 50, "y1_m": 50}]},
-            }
-        )
-    )
+    scenario = write_open_world(tmp_path)
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     hub = Bus.open(ZenohSettings(mode="peer", connect=(), listen=(endpoint,)), source="hub")
     zs = peer_settings(endpoint)
