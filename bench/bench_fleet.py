@@ -28,8 +28,21 @@ routing, built from the project's router config with a connect endpoint added, s
 :func:`second_router_config`); robots alternate between the two, the probe and the recorders
 are clients of the first, so half the robots' traffic crosses the router-to-router link.
 
+``--layout two-routers-compose`` is the same mesh with the two routers as containers:
+bench/fleet-routers.compose.yaml, brought up through scripts/compose.sh under a project
+name of its own per fleet size and always taken down (``down -v``), Ctrl-C included. Both run
+the project's image (``LFR_IMAGE``, else lfr:dev, built first with scripts/build-image.sh as
+bench/bench_compose_rates.py does) with config/zenoh/router.json5; the second's config (as
+above) connects to ``tcp/router0:7447``, the first's compose service name, over the
+project's network. Robots, recorders and probe stay native and connect to the containers'
+bridge addresses (as a client on another machine would reach a published port, through NAT;
+from this host's loopback a published port would add Docker's userland proxy, a process
+that used 25-40 % of a core at 2-4 robots). Robots start once a client of each router sees
+both routers' liveliness tokens (both listen, and the router-to-router link routes). Router
+CPU is read from each container's cgroup (bench_compose_rates.cpu_ns).
+
     .venv/bin/python -m bench.bench_fleet [--robots 1,2,4,8] [--seconds 10]
-        [--layout one-router|two-routers] [--recorder all|one]
+        [--layout one-router|two-routers|two-routers-compose] [--recorder all|one]
 """
 
 from __future__ import annotations
@@ -46,7 +59,8 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Sequence
+import uuid
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
@@ -55,6 +69,7 @@ from typing import Any, TypeVar
 import numpy as np
 import zenoh
 
+from bench import bench_compose_rates as rates
 from bench import bench_hops as hops
 from bench.bench_e2e_latency import free_tcp_port
 from bench.soak import KeyCount
@@ -81,7 +96,7 @@ from schemas.topics import (
     STEP_LENGTH,
     Topic,
 )
-from services.common.bus import Bus, Publisher, RawInbox, RawSample
+from services.common.bus import Bus, BusError, Publisher, RawInbox, RawSample
 from services.common.settings import ZenohSettings
 from tools.sim import stop_all
 
@@ -89,6 +104,8 @@ M = TypeVar("M", bound=Message)
 
 REPO = Path(__file__).resolve().parent.parent
 ROUTER_CONFIG = REPO / "config" / "zenoh" / "router.json5"
+ROUTERS_COMPOSE = REPO / "bench" / "fleet-routers.compose.yaml"
+LAYOUTS = ("one-router", "two-routers", "two-routers-compose")
 SOURCE = "bench_fleet"  # the header source of every robot's messages
 LATENCY_KEYS = (MOTION_COMMAND.suffix, FORCE.suffix)
 CLK_TCK = os.sysconf("SC_CLK_TCK")
@@ -284,6 +301,55 @@ def start_routers(layout: str, tmp: Path) -> tuple[list[str], list[Child]]:
     return endpoints, routers
 
 
+def sees_routers(endpoint: str, tokens: set[str]) -> bool:
+    """Whether a client of ``endpoint`` can open and sees every liveliness token in ``tokens``."""
+    try:
+        bus = Bus.open(ZenohSettings(mode="client", connect=(endpoint,)), "probe", "probe")
+    except BusError:
+        return False
+    try:
+        return tokens <= alive(bus.session, "lfr/*/alive/router")
+    finally:
+        bus.close()
+
+
+def bridge_endpoint(container_id: str) -> str:
+    """``tcp/<address>:7447`` of a container on its compose network, as the host reaches it."""
+    fmt = "{{range .NetworkSettings.Networks}}{{.IPAddress}} {{end}}"
+    inspect = ["docker", "inspect", "-f", fmt, container_id]
+    address = subprocess.run(inspect, capture_output=True, text=True, check=True).stdout.split()
+    return f"tcp/{address[0]}:7447"
+
+
+@contextlib.contextmanager
+def compose_routers(tmp: Path) -> Iterator[tuple[list[str], dict[str, str]]]:
+    """The two routers of ROUTERS_COMPOSE, up and routing: (endpoints, name -> container id).
+
+    The endpoints are the containers' bridge addresses: a client on another machine reaches a
+    published port through the kernel's NAT, while one on this host's loopback would go
+    through Docker's userland proxy, a process of its own. ``down -v`` on the way out.
+    """
+    config = second_router_config("tcp/router0:7447", tmp)
+    config.chmod(0o644)  # read by the container's user (uid 10001)
+    project = "lfrfleet" + uuid.uuid4().hex[:6]
+    env = dict(os.environ, COMPOSE_FILE=str(ROUTERS_COMPOSE), FLEET_ROUTER1_CONFIG=str(config))
+    try:
+        up = rates.compose(project, env, "up", "-d")
+        if up.returncode != 0:
+            raise SystemExit(f"bench_fleet: compose up failed:\n{up.stderr}")
+        containers = rates.container_ids(project, env)
+        endpoints = [bridge_endpoint(containers[f"router{k}"]) for k in range(2)]
+        tokens = {f"lfr/fleetrouter{k}/alive/router" for k in range(2)}
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while not all(sees_routers(e, tokens) for e in endpoints):
+            if time.monotonic() > deadline:
+                raise SystemExit(f"bench_fleet: routers not routing after {READY_TIMEOUT_S} s")
+            time.sleep(0.5)
+        yield endpoints, containers
+    finally:
+        rates.compose(project, env, "down", "-v", "--remove-orphans")
+
+
 def client_env(endpoint: str, robot_id: str) -> dict[str, str]:
     return dict(os.environ) | {
         "LFR_ROBOT_ID": robot_id,
@@ -437,28 +503,44 @@ class Run:
     exited: list[str]
 
 
+def container_cpu_ns(containers: dict[str, str]) -> dict[str, int | None]:
+    return {name: rates.cpu_ns(cid) for name, cid in containers.items()}
+
+
 def measure_window(
-    probe_inbox: RawInbox, pids: dict[str, int], seconds: float
+    probe_inbox: RawInbox, pids: dict[str, int], containers: dict[str, str], seconds: float
 ) -> tuple[list[RawSample], dict[str, float], float]:
-    """Raw samples, CPU % of one core per process, and the window's length [s]."""
+    """Raw samples, CPU % of one core per process and container (NaN when its cgroup is not
+    found), and the window's length [s]."""
     probe_inbox.poll()  # the warm-up's samples
-    cpu0, t0 = cpu_snapshot(pids), time.monotonic()
+    cpu0, ct0, t0 = cpu_snapshot(pids), container_cpu_ns(containers), time.monotonic()
     samples: list[RawSample] = []
     while time.monotonic() - t0 < seconds:
         time.sleep(0.05)
         samples += probe_inbox.poll()
-    cpu1, elapsed = cpu_snapshot(pids), time.monotonic() - t0
+    cpu1, ct1, elapsed = cpu_snapshot(pids), container_cpu_ns(containers), time.monotonic() - t0
     samples += probe_inbox.poll()
     cpu = {n: 100.0 * (cpu1[n] - cpu0[n]) / CLK_TCK / elapsed for n in pids}
+    for name in containers:
+        a, b = ct0[name], ct1[name]
+        cpu[name] = float("nan") if a is None or b is None else (b - a) / 1e7 / elapsed
     return samples, cpu, elapsed
 
 
 def run_fleet(n: int, seconds: float, warmup_s: float, layout: str, recorder: str) -> Run:
     robot_ids = [f"fleet{k}" for k in range(n)]
     recorded = robot_ids if recorder == "all" else robot_ids[:1]
-    with tempfile.TemporaryDirectory(prefix="bench_fleet_") as tmp_name:
+    with (
+        tempfile.TemporaryDirectory(prefix="bench_fleet_") as tmp_name,
+        contextlib.ExitStack() as stack,
+    ):
         tmp = Path(tmp_name)
-        endpoints, routers = start_routers(layout, tmp)
+        routers: list[Child] = []
+        containers: dict[str, str] = {}
+        if layout == "two-routers-compose":
+            endpoints, containers = stack.enter_context(compose_routers(tmp))
+        else:
+            endpoints, routers = start_routers(layout, tmp)
         recorders = start_recorders(recorded, endpoints[0], tmp)
         robots = start_robots(robot_ids, endpoints, tmp)
         children = [*routers, *robots, *recorders]
@@ -468,7 +550,7 @@ def run_fleet(n: int, seconds: float, warmup_s: float, layout: str, recorder: st
             missing = wait_ready(probe, inbox, robot_ids, recorded)
             time.sleep(warmup_s)
             pids = {c.name: c.proc.pid for c in children} | {"probe": os.getpid()}
-            samples, cpu, elapsed = measure_window(inbox, pids, seconds)
+            samples, cpu, elapsed = measure_window(inbox, pids, containers, seconds)
             exited = [c.name for c in children if c.proc.poll() is not None]
         finally:
             stop_group(robots)
@@ -476,9 +558,10 @@ def run_fleet(n: int, seconds: float, warmup_s: float, layout: str, recorder: st
             probe.close()
             stop_group(routers)
         recordings = [recording(c, tmp / f"rec_{c.name[len('recorder_') :]}") for c in recorders]
-    roles = {c.name: c.role for c in children}
+    roles = {c.name: c.role for c in children} | dict.fromkeys(containers, "router")
+    figures = tally(samples)
     return Run(
-        n, len(routers), elapsed, cpu, roles, tally(samples), recordings, recorded, missing, exited
+        n, len(endpoints), elapsed, cpu, roles, figures, recordings, recorded, missing, exited
     )
 
 
@@ -614,7 +697,7 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     parser.add_argument("--robots", type=_robot_counts, default=[1, 2, 4, 8], help="e.g. 1,2,4")
     parser.add_argument("--seconds", type=float, default=10.0, help="measured window [s]")
     parser.add_argument("--warmup", type=float, default=2.0, help="after all is ready [s]")
-    parser.add_argument("--layout", choices=["one-router", "two-routers"], default="one-router")
+    parser.add_argument("--layout", choices=LAYOUTS, default="one-router")
     parser.add_argument("--recorder", choices=["all", "one"], default="all")
     return parser.parse_args(argv)
 
@@ -625,6 +708,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         run_robot(argv[2], argv[3])
         return 0
     args = parse_args(argv)
+    if args.layout == "two-routers-compose" and "LFR_IMAGE" not in os.environ:
+        subprocess.run([str(REPO / "scripts" / "build-image.sh")], check=True)  # as rates does
+    # SIGTERM as Ctrl-C: the finally blocks stop the children and take compose down.
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     for n in args.robots:
         run = run_fleet(n, args.seconds, args.warmup, args.layout, args.recorder)
         report(run, args.layout, args.recorder)
