@@ -83,12 +83,36 @@ def run_service(
         return EXIT_CONFIG
     configure_logging(settings.log_level)
     log.info("%s settings: %s", name, settings.model_dump_json())
+    try:
+        apply_sched_fifo(settings.sched_fifo_priority)
+    except ConfigError as exc:
+        log.error("%s", exc)
+        return EXIT_CONFIG
     stop = threading.Event()
     previous = _install_signals(stop)
     try:
         return _serve_on_bus(name, settings, serve, stop)
     finally:
         _restore_signals(previous)
+
+
+def apply_sched_fifo(priority: int) -> None:
+    """Put this thread under SCHED_FIFO at ``priority`` (0: leave it as it is).
+
+    Called before the bus opens, so zenoh's threads, created by the session, inherit it:
+    a force sample then waits for no best-effort process on its way to the wire (see
+    docs/benchmarks.md for what it buys on a loaded host).
+    """
+    if priority == 0:
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError as exc:
+        raise ConfigError(
+            f"sched_fifo_priority: {priority} refused by the OS ({exc.strerror}); the process"
+            f" needs CAP_SYS_NICE or an RLIMIT_RTPRIO of at least {priority}"
+        ) from exc
+    log.info("running under SCHED_FIFO, priority %d", priority)
 
 
 def _serve_on_bus(name: str, settings: S, serve: Serve[S], stop: threading.Event) -> int:

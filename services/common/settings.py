@@ -65,6 +65,13 @@ class ServiceSettings(BaseSettings):
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = Field(
         default="INFO", description="Logging level"
     )
+    sched_fifo_priority: int = Field(
+        default=0,
+        ge=0,
+        le=99,
+        description="Run every thread under SCHED_FIFO at this priority (needs CAP_SYS_NICE"
+        " or an RLIMIT_RTPRIO at least this high); 0: the normal scheduler",
+    )
 
     @classmethod
     def settings_customise_sources(

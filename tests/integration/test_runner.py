@@ -6,6 +6,9 @@ import os
 import signal
 import subprocess
 import sys
+from pathlib import Path
+
+import pytest
 
 from schemas.topics import alive_key
 from tests.helpers import wait_for
@@ -74,3 +77,67 @@ def test_sigterm_stops_cleanly_and_liveliness_follows_the_process(make_bus, hub_
                 proc.kill()
             sub.undeclare()
     assert alive == [key]
+
+
+# The child lowers its RLIMIT_RTPRIO to 0 and drops CAP_SYS_NICE from its bounding set (prctl
+# PR_CAPBSET_DROP; refused, and not needed, when not root) before it execs the service, so the
+# kernel must refuse SCHED_FIFO whoever runs the tests.
+_UNPRIVILEGED = """
+import ctypes, os, resource, sys
+resource.setrlimit(resource.RLIMIT_RTPRIO, (0, 0))
+ctypes.CDLL(None, use_errno=True).prctl(24, 23, 0, 0, 0)
+os.execv(sys.executable, [sys.executable, "-m", "services.intention"])
+"""
+
+
+def test_refused_sched_fifo_exits_2_naming_the_field(hub_endpoint, robot_id):
+    proc = subprocess.run(
+        [sys.executable, "-c", _UNPRIVILEGED],
+        env=_env(hub_endpoint, robot_id) | {"INTENTION_SCHED_FIFO_PRIORITY": "10"},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert "sched_fifo_priority: 10 refused" in proc.stderr
+
+
+def _may_use_sched_fifo(priority: int) -> bool:
+    import resource
+
+    return os.geteuid() == 0 or resource.getrlimit(resource.RLIMIT_RTPRIO)[0] >= priority
+
+
+def _threads(pid: int) -> dict[int, str]:
+    """Thread id -> name of every thread of ``pid``."""
+    tasks = Path(f"/proc/{pid}/task")
+    return {int(t.name): (t / "comm").read_text().strip() for t in tasks.iterdir()}
+
+
+@pytest.mark.skipif(not _may_use_sched_fifo(10), reason="needs CAP_SYS_NICE or RLIMIT_RTPRIO")
+def test_sched_fifo_reaches_the_main_and_every_zenoh_thread(make_bus, hub_endpoint, robot_id):
+    bus = make_bus("watcher")
+    alive: list[str] = []
+    sub = bus.session.liveliness().declare_subscriber(
+        alive_key("intention", robot_id), lambda s: alive.append(str(s.key_expr))
+    )
+    env = _env(hub_endpoint, robot_id) | {"INTENTION_SCHED_FIFO_PRIORITY": "10"}
+    with subprocess.Popen(
+        [sys.executable, "-m", "services.intention"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    ) as proc:
+        try:
+            wait_for(lambda: alive, timeout_s=30)  # the session is open: its threads exist
+            threads = _threads(proc.pid)
+            # zenoh names its runtimes' threads (net-0, rx-1, ...); Python's are "python"
+            # (numpy's BLAS pool among them, started at import, before the setting applies)
+            ours = {t for t, name in threads.items() if t == proc.pid or name != "python"}
+            assert len(ours) > 3, threads
+            policies = {threads[t]: os.sched_getscheduler(t) for t in ours}
+            assert set(policies.values()) == {os.SCHED_FIFO}, policies
+        finally:
+            proc.terminate()
+            proc.wait(timeout=30)
+            sub.undeclare()
