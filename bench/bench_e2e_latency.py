@@ -25,7 +25,12 @@ The bare chain: three processes, source → relay → relay → TCP → this pro
 payload of the same size at 1.2 kHz with raw zenoh (a FIFO subscriber and a put per sample,
 no validation), measured in the same run.
 
+``--sched-fifo PRIO`` runs the force's path (the simulated sensor, leader_sensor, motion and
+the gateway, through their ``sched_fifo_priority`` setting), the measuring ends and the whole
+bare chain under SCHED_FIFO, as on a control host; vision and intention stay best-effort.
+
     python -m bench.bench_e2e_latency [--seconds 20] [--omit vision] [--sensor-batch-ms 0.5]
+        [--sched-fifo 10]
 """
 
 from __future__ import annotations
@@ -65,6 +70,15 @@ PIPELINE = (
     "services.leader_sensor",
     "services.vision",
     "services.intention",
+    "services.motion",
+    "services.gateway",
+)
+# What a force passes through to become command bytes: the sensor (a device of its own on a
+# robot, which the host's load does not delay) and the three services, as opposed to vision
+# and intention (which only changes the behavior, at 5 Hz).
+ON_PATH = (
+    "services.sim_leptrino",
+    "services.leader_sensor",
     "services.motion",
     "services.gateway",
 )
@@ -144,8 +158,11 @@ def pipeline_env(
     return env
 
 
-def spawn(args: list[str], env: dict[str, str]) -> subprocess.Popen[bytes]:
-    proc = subprocess.Popen([sys.executable, *args], env=env)
+def spawn(args: list[str], env: dict[str, str], normal: bool = False) -> subprocess.Popen[bytes]:
+    """``python args``, in this process's scheduling class or, if ``normal``, the normal one
+    (a child inherits SCHED_FIFO)."""
+    chrt = ["chrt", "--other", "0"] if normal else []
+    proc = subprocess.Popen([*chrt, sys.executable, *args], env=env)
     time.sleep(0.3)
     return proc
 
@@ -172,7 +189,11 @@ def _headers(samples: list[RawSample]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run_pipeline(
-    seconds: float, warmup_s: float, omit: tuple[str, ...] = (), sensor_batch_s: float = BATCH_S
+    seconds: float,
+    warmup_s: float,
+    omit: tuple[str, ...] = (),
+    sensor_batch_s: float = BATCH_S,
+    fifo_priority: int = 0,
 ) -> dict[str, np.ndarray]:
     endpoint, robot_id = f"tcp/127.0.0.1:{free_tcp_port()}", "lat" + uuid.uuid4().hex[:6]
     hub = Bus.open(ZenohSettings(mode="peer", connect=(), listen=(endpoint,)), robot_id, "bench")
@@ -181,7 +202,15 @@ def run_pipeline(
     follower = spawned.Process(target=follower_process, args=(theirs,), daemon=True)
     follower.start()
     env = pipeline_env(endpoint, robot_id, ours.recv(), sensor_batch_s)
-    children = [spawn(["-m", m], env) for m in PIPELINE if m.removeprefix("services.") not in omit]
+    # The path's services raise themselves (their sched_fifo_priority setting); the rest
+    # run under the normal scheduler whatever this process runs under.
+    path_env = {f"{m.removeprefix('services.').upper()}_SCHED_FIFO_PRIORITY" for m in ON_PATH}
+    env |= dict.fromkeys(path_env, str(fifo_priority))
+    children = [
+        spawn(["-m", m], env, normal=True)
+        for m in PIPELINE
+        if m.removeprefix("services.") not in omit
+    ]
     # Raw, and decoded only after the window: the receive times are taken in the zenoh
     # callback, which waits for this process's GIL while anything here holds it.
     forces = hub.subscribe_raw(hub.key(FORCE), capacity=1_000_000)
@@ -300,7 +329,8 @@ def run_bare(seconds: float, warmup_s: float) -> np.ndarray:
         spawn([*me, "relay", endpoint, f"{prefix}/a", f"{prefix}/b"], env),
     ]
     conn, _ = server.accept()
-    children.append(spawn([*me, "source", endpoint, f"{prefix}/a", str(seconds + warmup_s)], env))
+    source = [*me, "source", endpoint, f"{prefix}/a", str(seconds + warmup_s)]
+    children.append(spawn(source, env))
     latencies, buf, start_s = [], b"", time.monotonic()
     conn.settimeout(2.0)
     try:
@@ -354,9 +384,23 @@ def main(argv: list[str] | None = None) -> int:
         help="how often the simulated sensor writes the frames due [ms] (its default: in"
         " batches as over USB, stamped back to their sampling times; 0.5: about one per write)",
     )
+    parser.add_argument(
+        "--sched-fifo",
+        type=int,
+        default=0,
+        metavar="PRIO",
+        help="run the simulated sensor, leader_sensor, motion and gateway (their"
+        " sched_fifo_priority), the measuring ends (this process and the follower) and every"
+        " process of the bare chain under SCHED_FIFO at this priority (needs CAP_SYS_NICE);"
+        " vision and intention stay normal",
+    )
     args = parser.parse_args(argv)
+    if args.sched_fifo > 0:  # before any thread starts: every later one inherits it
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.sched_fifo))
     bare = run_bare(args.seconds, 2.0)
-    ours = run_pipeline(args.seconds, args.warmup, tuple(args.omit), args.sensor_batch_ms / 1e3)
+    ours = run_pipeline(
+        args.seconds, args.warmup, tuple(args.omit), args.sensor_batch_ms / 1e3, args.sched_fifo
+    )
     print(f"{'figure [ms]':<34}{'n':>8}{'p50':>9}{'p99':>9}{'max':>9}")
     print(_row("bare chain (2 zenoh + 1 TCP hop)", bare))
     for name, ms in ours.items():
