@@ -33,6 +33,9 @@ class SimSetting(StrEnum):
     SINK_DIRECTORY = "sink_directory"  # where the recorder writes
     SINK_LABEL = "sink_label"  # the recording's file name label
     PROFILE = "profile"  # the recorder's key profile
+    # ``lfr sim --sched-fifo``: set on the services a force passes through to the wheels, and on
+    # the simulated devices at its ends (they stand for hardware the host's load cannot delay)
+    SCHED_FIFO_PRIORITY = "sched_fifo_priority"
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,6 +82,10 @@ def _service(
     )
 
 
+def _fifo_env(prefix: str) -> dict[SimSetting, str]:
+    return {SimSetting.SCHED_FIFO_PRIORITY: f"{prefix}_SCHED_FIFO_PRIORITY"}
+
+
 def _scenario_env(prefix: str) -> dict[SimSetting, str]:
     return {
         SimSetting.SCENARIO: f"{prefix}_SCENARIO",
@@ -104,6 +111,7 @@ SERVICES: tuple[ServiceSpec, ...] = (
         (ComposeService("sim_leptrino", _SIM),),
         sim=True,
         sim_env=_scenario_env("SIM_LEPTRINO")
+        | _fifo_env("SIM_LEPTRINO")
         | {
             SimSetting.LEPTRINO_LISTEN: "SIM_LEPTRINO_PORT",
             SimSetting.LEPTRINO_CONTROL_LISTEN: "SIM_LEPTRINO_CONTROL_PORT",
@@ -113,7 +121,9 @@ SERVICES: tuple[ServiceSpec, ...] = (
         "sim_follower",
         (ComposeService("sim_follower", _SIM),),
         sim=True,
-        sim_env=_scenario_env("SIM_FOLLOWER") | {SimSetting.FOLLOWER_LISTEN: "SIM_FOLLOWER_PORT"},
+        sim_env=_scenario_env("SIM_FOLLOWER")
+        | _fifo_env("SIM_FOLLOWER")
+        | {SimSetting.FOLLOWER_LISTEN: "SIM_FOLLOWER_PORT"},
     ),
     _service(
         "leader_sensor",
@@ -123,7 +133,8 @@ SERVICES: tuple[ServiceSpec, ...] = (
             SimSetting.FORCE_SENSOR_PORT: "LEADER_SENSOR_PORT",
             SimSetting.DECIMATION: "LEADER_SENSOR_PROCESSING__DECIMATION",
             SimSetting.DECIMATION_MODE: "LEADER_SENSOR_PROCESSING__DECIMATION_MODE",
-        },
+        }
+        | _fifo_env("LEADER_SENSOR"),
     ),
     _service(
         "vision",
@@ -135,10 +146,10 @@ SERVICES: tuple[ServiceSpec, ...] = (
         "gateway",
         (ComposeService("gateway", _SIM), ComposeService("gateway_hw", _HW)),
         sim=True,
-        sim_env={SimSetting.FOLLOWER_PORT: "GATEWAY_PORT_URL"},
+        sim_env={SimSetting.FOLLOWER_PORT: "GATEWAY_PORT_URL"} | _fifo_env("GATEWAY"),
     ),
     _service("intention", (ComposeService("intention"),), sim=True),
-    _service("motion", (ComposeService("motion"),), sim=True),
+    _service("motion", (ComposeService("motion"),), sim=True, sim_env=_fifo_env("MOTION")),
     _service(
         "recorder",
         (ComposeService("recorder", ("record",)),),

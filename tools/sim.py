@@ -172,9 +172,12 @@ def plan(
     tail_s: float = 2.0,
     force_decimation: int = 1,
     viz: bool = False,
+    sched_fifo: int = 0,
 ) -> Plan:
     """The processes to start, in order, and when to stop (``*_ns`` are Unix times)."""
     values = force_decimation_settings(force_decimation)
+    if sched_fifo:
+        values[SimSetting.SCHED_FIFO_PRIORITY] = str(sched_fifo)
     if scenario is not None:
         values |= scenario_settings(scenario[0], start_ns)
     processes = tuple(_with_settings(p, values) for p in pipeline)
@@ -316,6 +319,7 @@ def _plan_from_args(args: argparse.Namespace) -> Plan:
         tail_s=args.tail,
         force_decimation=args.force_decimation,
         viz=args.viz,
+        sched_fifo=args.sched_fifo,
     )
 
 
@@ -405,6 +409,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         metavar="N",
         help="publish the mean of every N force frames (12: 100 Hz); default every frame",
     )
+    parser.add_argument(
+        "--sched-fifo",
+        type=_fifo_priority,
+        default=0,
+        metavar="PRIO",
+        help="run the force's path (leader_sensor, motion, gateway) and the simulated devices"
+        " under SCHED_FIFO at PRIO (1..99; needs CAP_SYS_NICE or an rtprio limit)",
+    )
     _add_endpoint_arguments(parser)
     parser.set_defaults(func=run)
 
@@ -438,6 +450,13 @@ def _tcp_port(text: str) -> int:
         raise argparse.ArgumentTypeError(f"a TCP port is 1..65535, got {text!r}") from None
     if not 1 <= value <= 65535:
         raise argparse.ArgumentTypeError(f"a TCP port is 1..65535, got {value}")
+    return value
+
+
+def _fifo_priority(text: str) -> int:
+    value = int(text)
+    if not 1 <= value <= 99:
+        raise argparse.ArgumentTypeError(f"a SCHED_FIFO priority is 1..99, got {value}")
     return value
 
 

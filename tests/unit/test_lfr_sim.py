@@ -137,6 +137,24 @@ def test_force_decimation_sets_the_leader_sensor_mean_mode() -> None:
     }
 
 
+def test_sched_fifo_reaches_the_force_path_and_the_devices_only() -> None:
+    run = plan(SIM_PIPELINE, None, LAUNCH_NS, LAUNCH_NS, sched_fifo=10)
+    raised = {
+        p.name: value
+        for p in run.processes
+        for key, value in p.env
+        if key.endswith("_SCHED_FIFO_PRIORITY")
+    }
+    path = {"sim_leptrino", "sim_follower", "leader_sensor", "motion", "gateway"}
+    assert raised == dict.fromkeys(path, "10")
+    unset = plan(SIM_PIPELINE, None, LAUNCH_NS, LAUNCH_NS)
+    assert not any(k.endswith("_SCHED_FIFO_PRIORITY") for p in unset.processes for k, _ in p.env)
+    assert _sim_args("--sched-fifo", "10").sched_fifo == 10
+    for bad in ("0", "100"):
+        with pytest.raises(SystemExit):
+            _sim_args("--sched-fifo", bad)
+
+
 def test_cli_options_parse_and_reject_a_zero_decimation() -> None:
     parser = argparse.ArgumentParser()
     lfr_sim.register(parser.add_subparsers())
