@@ -54,6 +54,7 @@ from schemas.topics import FORCE, MOTION_COMMAND
 from services.common.bus import Bus, RawSample, zenoh_config
 from services.common.settings import ZenohSettings
 from services.gateway import protocol as pr
+from services.registry import SERVICES, SimSetting
 from services.sim_leptrino.service import BATCH_S
 from tools.sim import stop_all
 
@@ -73,14 +74,12 @@ PIPELINE = (
     "services.motion",
     "services.gateway",
 )
-# What a force passes through to become command bytes: the sensor (a device of its own on a
-# robot, which the host's load does not delay) and the three services, as opposed to vision
-# and intention (which only changes the behavior, at 5 Hz).
-ON_PATH = (
-    "services.sim_leptrino",
-    "services.leader_sensor",
-    "services.motion",
-    "services.gateway",
+# The variables raising the force's path (`lfr sim --sched-fifo` sets the same, from the
+# registry): the sensor, leader_sensor, motion and the gateway; not vision or intention.
+FIFO_ENV = tuple(
+    spec.sim_env[SimSetting.SCHED_FIFO_PRIORITY]
+    for spec in SERVICES
+    if spec.package in PIPELINE and SimSetting.SCHED_FIFO_PRIORITY in spec.sim_env
 )
 PAYLOAD_BYTES = 330  # a ForceSample's JSON
 
@@ -204,8 +203,7 @@ def run_pipeline(
     env = pipeline_env(endpoint, robot_id, ours.recv(), sensor_batch_s)
     # The path's services raise themselves (their sched_fifo_priority setting); the rest
     # run under the normal scheduler whatever this process runs under.
-    path_env = {f"{m.removeprefix('services.').upper()}_SCHED_FIFO_PRIORITY" for m in ON_PATH}
-    env |= dict.fromkeys(path_env, str(fifo_priority))
+    env |= dict.fromkeys(FIFO_ENV, str(fifo_priority))
     children = [
         spawn(["-m", m], env, normal=True)
         for m in PIPELINE
