@@ -56,7 +56,7 @@ fuzz: venv
 
 ## The sim pipeline at full rates for SOAK_S seconds: RSS growth, drops per key.
 soak: venv
-	$(PY) bench/soak.py --duration $(or $(SOAK_S),60)
+	$(PY) -m bench.soak --duration $(or $(SOAK_S),60)
 
 ## The follower firmware for the Arduino Mega 2560 (installs avr-gcc if missing; docs/firmware.md).
 .PHONY: firmware firmware-test

@@ -35,9 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.bench_e2e_latency import free_tcp_port
 from services.common.bus import Bus
 from services.common.settings import ZenohSettings
+from tests.helpers import free_tcp_port
 
 REPO = Path(__file__).resolve().parents[1]
 COMPOSE = REPO / "scripts" / "compose.sh"

@@ -56,15 +56,8 @@ from services.common.settings import ZenohSettings
 from services.gateway import protocol as pr
 from services.registry import SERVICES, SimSetting
 from services.sim_leptrino.service import BATCH_S
+from tests.helpers import free_tcp_port
 from tools.sim import stop_all
-
-
-def free_tcp_port() -> int:
-    """A loopback TCP port nobody listens on right now."""
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
 
 PIPELINE = (
     "services.sim_leptrino",

@@ -71,7 +71,6 @@ import zenoh
 
 from bench import bench_compose_rates as rates
 from bench import bench_hops as hops
-from bench.bench_e2e_latency import free_tcp_port
 from bench.soak import KeyCount
 from schemas.messages import (
     Behavior,
@@ -98,6 +97,7 @@ from schemas.topics import (
 )
 from services.common.bus import Bus, BusError, Publisher, RawInbox, RawSample
 from services.common.settings import ZenohSettings
+from tests.helpers import free_tcp_port
 from tools.sim import stop_all
 
 M = TypeVar("M", bound=Message)

@@ -45,6 +45,7 @@ from schemas.topics import FOLLOWER_LINK, MOTION_COMMAND
 from services.common.bus import Bus, zenoh_config
 from services.common.settings import ZenohSettings
 from services.gateway import protocol as pr
+from tests.helpers import free_tcp_port
 
 ROOT = Path(__file__).resolve().parent.parent
 DEADLINE_NS = 100_000_000  # every command valid for 100 ms, as motion sends them
@@ -52,12 +53,6 @@ TELEMETRY_PERIOD_S = 0.02  # the firmware's 50 Hz
 BOOT_S = 0.2  # fake follower: connect -> READY
 TARGET_ADDED_P99_US = 500.0  # docs/benchmarks.md
 STALL_US = 2000.0  # a bare zenoh->socket write slower than this is the machine, not code
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 # --- the command <-> index mapping both paths share ---------------------------------------

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import socket
 import subprocess
 import sys
 import tempfile
@@ -35,6 +34,7 @@ from schemas.topics import ESTIMATE
 from services.common.bus import Bus
 from services.common.settings import ZenohSettings
 from services.registry import BY_NAME
+from tests.helpers import free_tcp_port
 from tools.sim import SIM_PIPELINE
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -47,12 +47,6 @@ KIT_FLOOR = (
     "bus = Bus.open(ZenohSettings(mode='peer', connect=(sys.argv[1],), listen=()), 'rss', 'x')\n"
     "time.sleep(1e6)\n"
 )
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 @dataclass
@@ -136,7 +130,7 @@ def _chain(lines: list[str], package: str) -> str:
 
 def pipeline_env(hub: str, robot: str, logs: Path) -> tuple[dict[str, str], dict[str, str]]:
     """The shared env (as lfr sim sets it) and per-service overrides on free ports."""
-    follower, leptrino, control = free_port(), free_port(), free_port()
+    follower, leptrino, control = free_tcp_port(), free_tcp_port(), free_tcp_port()
     env = dict(
         os.environ,
         LFR_CONFIG_DIR=str(ROOT / "config"),
@@ -197,7 +191,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=10.0, help="run time per phase")
     args = ap.parse_args()
     logs = Path(tempfile.mkdtemp(prefix="bench_rss_"))
-    hub_ep, robot = f"tcp/127.0.0.1:{free_port()}", f"rss{os.getpid()}"
+    hub_ep, robot = f"tcp/127.0.0.1:{free_tcp_port()}", f"rss{os.getpid()}"
     hub = Bus.open(ZenohSettings(mode="peer", connect=(), listen=(hub_ep,)), robot, "bench")
     estimates = hub.subscribe(ESTIMATE)
     load0 = loadavg()

@@ -16,15 +16,14 @@ growth, and per key, received and lost. Exit status 1 when a target is missed (R
 of 5 % or more, any message lost on a key whose QoS blocks rather than drops, more than
 ``--max-drop-share`` lost on a key that may drop (leader/force), a child that exited), else 0.
 
-    python bench/soak.py                  # 60 s, the CI figure
-    python bench/soak.py --duration 3600  # an hour
+    python -m bench.soak                  # 60 s, the CI figure
+    python -m bench.soak --duration 3600  # an hour
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -47,15 +46,8 @@ from schemas.topics import (
 )
 from services.common.bus import Bus, Inbox
 from services.common.settings import ZenohSettings
+from tests.helpers import free_tcp_port
 from tools.sim import Endpoints, available, pipeline, stop_all
-
-
-def free_tcp_port() -> int:
-    """A loopback TCP port nobody listens on right now."""
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
 
 KEYS: tuple[Topic[Any], ...] = (
     FORCE,

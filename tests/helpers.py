@@ -14,6 +14,7 @@ from services.common.settings import ZenohSettings
 
 
 def free_tcp_port() -> int:
+    """A loopback TCP port nobody listens on right now (for the tests and the benches)."""
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         return int(sock.getsockname()[1])

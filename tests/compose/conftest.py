@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -33,6 +32,8 @@ from functools import cache
 from pathlib import Path
 
 import pytest
+
+from tests.helpers import free_tcp_port
 
 HERE = Path(__file__).resolve().parent
 REPO_ROOT = HERE.parents[1]
@@ -99,12 +100,6 @@ def docker_unavailable_reason() -> str | None:
     if info.returncode != 0:
         return f"no Docker engine reachable: {info.stderr.strip() or info.stdout.strip()}"
     return None
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 def _docker(*args: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess[str]:

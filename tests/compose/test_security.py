@@ -55,8 +55,9 @@ import zenoh
 from schemas.messages import Behavior, MotionCommand, SimTruth
 from schemas.topics import MOTION_COMMAND, SIM_TRUTH, alive_key
 from services.common.bus import Bus, Inbox, Publisher
-from tests.compose.conftest import COMPOSE_FILE, REPO_ROOT, Compose, free_tcp_port
+from tests.compose.conftest import COMPOSE_FILE, REPO_ROOT, Compose
 from tests.compose.test_device_isolation import assert_devices_unreachable
+from tests.helpers import free_tcp_port
 
 SECURE_FILE = REPO_ROOT / "compose.secure.yaml"
 CLIENT_FILE = REPO_ROOT / "config" / "zenoh" / "secure" / "client.json5"

@@ -15,8 +15,9 @@ import pytest
 
 from schemas.topics import ESTIMATE, FORCE, SIM_TRUTH
 from services.viz.scene import BEHAVIOR_MAP_TOPIC, SCENE_TOPIC, TRANSFORM_TOPIC
-from tests.compose.conftest import Compose, free_tcp_port
+from tests.compose.conftest import Compose
 from tests.foxglove_ws import FoxgloveClient, foxglove_client
+from tests.helpers import free_tcp_port
 
 ROBOT = "r1"
 

@@ -1,6 +1,6 @@
 """The recorder on an oversubscribed host: every message of a no-drop key reaches the file.
 
-The ``lfr sim`` pipeline runs natively on loopback (bench/soak.py starts it: free ports, a
+The ``lfr sim`` pipeline runs natively on loopback (`python -m bench.soak` starts it: free ports, a
 fresh robot id) with the recorder as a process of its own, all at the sim profile's rates,
 while a CPU hog (stress-ng, else busy Python processes) runs 2 × nproc workers beside it for
 ``LFR_STARVED_S`` seconds (20 s by default; 60 s is the full check). Then the pipeline stops,
@@ -33,10 +33,11 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-from bench.soak import KEYS, child_env, free_tcp_port, start
+from bench.soak import KEYS, child_env, start
 from schemas.topics import TOPICS
 from services.common.bus import Bus
 from services.common.settings import ZenohSettings
+from tests.helpers import free_tcp_port
 from tools.sim import stop_all
 
 STARVED_S = float(os.environ.get("LFR_STARVED_S", "20"))
