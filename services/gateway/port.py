@@ -11,6 +11,8 @@ import socket
 
 import serial
 
+from services.serial_port import close_serial
+
 log = logging.getLogger("lfr.gateway")
 
 # What a failing port raises; the gateway treats them all as a lost link.
@@ -28,7 +30,7 @@ def open_port(url: str, baudrate: int, write_timeout_s: float) -> serial.SerialB
 def close_port(port: serial.SerialBase, url: str) -> None:
     """Close ``port``; a port that fails even to close is only worth a warning."""
     try:
-        port.close()
+        close_serial(port)
     except PORT_ERRORS as exc:
         log.warning("closing %s: %s", url, exc)
 

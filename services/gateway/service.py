@@ -123,7 +123,7 @@ class _Gateway:
     def shutdown(self) -> None:
         self.send(pr.StopFrame(pr.StopReason.SHUTDOWN), now := now_ns())
         if self.port is not None:
-            self.port.close()
+            close_port(self.port, self.settings.port_url)
         self.publish_status(now, "stopped")
 
 

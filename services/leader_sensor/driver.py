@@ -30,6 +30,7 @@ import serial
 
 from services.leader_sensor import leptrino as lp
 from services.leader_sensor.session import Phase, SensorSession, SessionParams
+from services.serial_port import close_serial
 
 BAUDRATE = 460800
 READ_CHUNK = 4096
@@ -73,7 +74,7 @@ class WaitingPort:
         return written
 
     def close(self) -> None:
-        self._port.close()
+        close_serial(self._port)
 
 
 def open_port(url: str, read_timeout_s: float) -> SerialPort:
