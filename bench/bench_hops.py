@@ -71,11 +71,9 @@ from schemas.messages import (
     Behavior,
     FollowerState,
     ForceSample,
-    Header,
     IntentionEstimate,
     Message,
     MotionCommand,
-    ObstacleReading,
     ObstacleState,
     SensorStatus,
 )
@@ -100,6 +98,7 @@ from services.motion.service import (
 )
 from services.scenario import Noise, Scenario, Segment
 from services.sim_leptrino.sensor import SimSensor, SimSensorParams
+from tests import messages as msgs
 from tests.helpers import free_tcp_port
 
 M = TypeVar("M", bound=Message)
@@ -441,17 +440,14 @@ def run_tick_poll(
 
 def estimate(stamp_ns: int, seq: int) -> IntentionEstimate:
     """A fresh "move" estimate, as intention publishes it while the operator pushes."""
-    return IntentionEstimate(
-        header=Header(stamp_ns=stamp_ns, seq=seq, source="intention"),
+    return msgs.intention_estimate(
+        msgs.header(stamp_ns, seq=seq, source="intention"),
         movement=0.71,
         arm=0.12,
         risk=0.05,
         movement_corrected=0.68,
         arm_corrected=0.1,
         risk_corrected=0.05,
-        behavior=Behavior.MOVE,
-        raw_behavior=Behavior.MOVE,
-        stale=False,
         force_stamp_ns=stamp_ns - 1_000_000,
         step_length_stamp_ns=stamp_ns - 20_000_000,
         obstacle_stamp_ns=stamp_ns - 15_000_000,
@@ -461,28 +457,23 @@ def estimate(stamp_ns: int, seq: int) -> IntentionEstimate:
 
 def obstacles(stamp_ns: int) -> ObstacleState:
     """The gateway's four sensors: a wall 1.6 m ahead, nothing in range elsewhere."""
-    return ObstacleState(
-        header=Header(stamp_ns=stamp_ns, seq=0, source="gateway"),
+    return msgs.obstacle_state(
+        msgs.header(stamp_ns, source="gateway"),
         sensors=(
-            ObstacleReading(position="front", distance_m=1.6, approach_velocity_mps=0.0),
-            ObstacleReading(position="back", distance_m=None, approach_velocity_mps=0.0),
-            ObstacleReading(position="left", distance_m=None, approach_velocity_mps=0.0),
-            ObstacleReading(position="right", distance_m=None, approach_velocity_mps=0.0),
+            msgs.obstacle_reading("front", 1.6),
+            msgs.obstacle_reading("back"),
+            msgs.obstacle_reading("left"),
+            msgs.obstacle_reading("right"),
         ),
     )
 
 
 def follower(stamp_ns: int) -> FollowerState:
     """The follower's report: outriggers up, no fault."""
-    return FollowerState(
-        header=Header(stamp_ns=stamp_ns, seq=0, source="gateway"),
+    return msgs.follower_state(
+        msgs.header(stamp_ns, source="gateway"),
         left_wheel_mps=0.05,
         right_wheel_mps=0.11,
-        lift_position_m=0.0,
-        arm_position_m=0.0,
-        outriggers_deployed=False,
-        watchdog_tripped=False,
-        fault_bits=0,
         uptime_ms=120_000,
     )
 

@@ -28,7 +28,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import pytest
 from mcap.reader import make_reader
@@ -36,17 +36,11 @@ from pydantic import ValidationError
 
 from mcapkit.sink import SinkParams
 from schemas.messages import (
-    Behavior,
     DeviceStatus,
-    FollowerState,
-    ForceSample,
     Header,
     IntentionEstimate,
     Message,
     MotionCommand,
-    ObstacleReading,
-    ObstacleState,
-    StepLength,
     ZeroRequest,
 )
 from schemas.topics import (
@@ -61,7 +55,6 @@ from schemas.topics import (
     Topic,
 )
 from services.common.bus import Bus, Inbox, Publisher
-from services.common.clock import now_ns
 from services.gateway import protocol as pr
 from services.gateway import service as gateway
 from services.intention import service as intention
@@ -69,6 +62,7 @@ from services.intention.params import EstimatorParams
 from services.leader_sensor import service as leader_sensor
 from services.motion import service as motion
 from services.recorder import service as recorder
+from tests import messages as msgs
 from tests.helpers import running, wait_for
 from tests.integration.test_gateway import FakeFollower
 from tests.integration.test_leader_sensor_service import sim  # noqa: F401  (fixture)
@@ -78,12 +72,9 @@ BURST = 500
 HUGE_BYTES = 1_000_000
 HUGE_PER_KEY = 3
 JSON = "application/json"
+M = TypeVar("M", bound=Message)
 
 # --------------------------------------------------------------------------- payloads
-
-
-def _header(seq: int = 0) -> dict[str, Any]:
-    return {"stamp_ns": now_ns(), "seq": seq, "source": "flood"}
 
 
 def _replace(doc: dict[str, Any], path: tuple[str, ...], value: Any) -> dict[str, Any]:
@@ -342,74 +333,30 @@ class Pub(Publisher[Any]):
         self.sent += 1
 
 
-def force_msg(pub: Publisher[ForceSample], fx: float = 12.0) -> ForceSample:
-    return ForceSample(
-        header=pub.header(),
-        fx_n=fx,
-        fy_n=0.0,
-        fz_n=0.0,
-        mx_nm=0.0,
-        my_nm=0.0,
-        mz_nm=0.0,
-        valid=True,
-    )
+def valid_msg(topic: Topic[M], stamped: Header) -> M:
+    """The valid traffic on ``topic``: an operator pushing forward, a fresh "move" estimate,
+    the builders' defaults elsewhere (both markers seen, nothing in range, a command to move)."""
+    if topic is FORCE:
+        msg: Message = msgs.force_sample(stamped, fx_n=12.0)
+    elif topic is ESTIMATE:
+        msg = msgs.intention_estimate(
+            stamped,
+            movement=0.8,
+            arm=-0.5,
+            risk=0.0,
+            movement_corrected=0.8,
+            arm_corrected=-0.5,
+            risk_corrected=0.0,
+        )
+    else:
+        msg = msgs.message(topic.model, stamped)
+    assert isinstance(msg, topic.model)
+    return msg
 
 
-def step_msg(pub: Publisher[StepLength]) -> StepLength:
-    return StepLength(header=pub.header(), step_length_mm=450.0, markers_found=2, valid=True)
-
-
-def obstacle_msg(pub: Publisher[ObstacleState]) -> ObstacleState:
-    far = ObstacleReading(position="front", distance_m=None, approach_velocity_mps=0.0)
-    return ObstacleState(header=pub.header(), sensors=(far,))
-
-
-def estimate_msg(pub: Publisher[IntentionEstimate]) -> IntentionEstimate:
-    return IntentionEstimate(
-        header=pub.header(),
-        movement=0.8,
-        arm=-0.5,
-        risk=0.0,
-        movement_corrected=0.8,
-        arm_corrected=-0.5,
-        risk_corrected=0.0,
-        behavior=Behavior.MOVE,
-        raw_behavior=Behavior.MOVE,
-        stale=False,
-        force_stamp_ns=None,
-        step_length_stamp_ns=None,
-        obstacle_stamp_ns=None,
-        oldest_input_age_s=0.0,
-    )
-
-
-def state_msg(pub: Publisher[FollowerState]) -> FollowerState:
-    return FollowerState(
-        header=pub.header(),
-        left_wheel_mps=0.0,
-        right_wheel_mps=0.0,
-        lift_position_m=0.0,
-        arm_position_m=0.0,
-        outriggers_deployed=False,
-        watchdog_tripped=False,
-        fault_bits=0,
-        uptime_ms=1,
-    )
-
-
-def command_msg(pub: Publisher[MotionCommand], left_mps: float) -> MotionCommand:
-    now = now_ns()
-    return MotionCommand(
-        header=pub.header(now),
-        left_wheel_mps=left_mps,
-        right_wheel_mps=0.1,
-        lift_mps=0.0,
-        arm_mps=0.0,
-        outrigger="hold",
-        behavior=Behavior.MOVE,
-        deadline_ns=now + 200_000_000,
-        estimate_seq=None,
-    )
+def published(pub: Publisher[M]) -> M:
+    """:func:`valid_msg` for ``pub``'s topic, stamped by ``pub``."""
+    return valid_msg(pub.topic, pub.header())
 
 
 def wait_quietly(predicate: Callable[[], bool], timeout_s: float = 0.2) -> bool:
@@ -444,10 +391,10 @@ def test_intention_survives_a_flood_on_each_key(make_bus, robot_id, zenoh_settin
     got: list[IntentionEstimate] = []
 
     def send_valid(_rnd: int) -> Callable[[], bool]:
-        msgs = force_msg(force), step_msg(step), obstacle_msg(obstacle)
-        for pub, msg in zip((force, step, obstacle), msgs, strict=True):
+        sent = [(pub, published(pub)) for pub in (force, step, obstacle)]
+        for pub, msg in sent:
             pub.put(msg)
-        stamps = tuple(m.header.stamp_ns for m in msgs)
+        stamps = tuple(msg.header.stamp_ns for _pub, msg in sent)
         return lambda: any(
             (e.force_stamp_ns, e.step_length_stamp_ns, e.obstacle_stamp_ns) == stamps
             and e.behavior == "move"
@@ -460,12 +407,7 @@ def test_intention_survives_a_flood_on_each_key(make_bus, robot_id, zenoh_settin
         inbox = spy.inboxes[topic.suffix]
         wait_subscribed(sender, inbox)
         wait_for(send_valid(-1))
-        makers: dict[Topic[Any], Callable[[Any], Message]] = {
-            FORCE: force_msg,
-            STEP_LENGTH: step_msg,
-            OBSTACLE: obstacle_msg,
-        }
-        result = flood(sender, inbox, makers[topic](Pub(sender, topic)), send_valid)
+        result = flood(sender, inbox, published(Pub(sender, topic)), send_valid)
     assert_accounted(result)
 
 
@@ -482,11 +424,10 @@ def test_motion_survives_a_flood_on_each_key(make_bus, robot_id, zenoh_settings,
     got: list[MotionCommand] = []
 
     def send_valid(_rnd: int) -> Callable[[], bool]:
-        estimate = estimate_msg(est)
+        estimate = published(est)
         est.put(estimate)
-        force.put(force_msg(force))
-        obstacle.put(obstacle_msg(obstacle))
-        state.put(state_msg(state))
+        for pub in (force, obstacle, state):
+            pub.put(published(pub))
         return lambda: any(
             c.estimate_seq == estimate.header.seq
             and c.behavior == "move"
@@ -495,18 +436,18 @@ def test_motion_survives_a_flood_on_each_key(make_bus, robot_id, zenoh_settings,
             for c in seen(commands, got)
         )
 
-    valid: dict[Topic[Any], Callable[[], Message]] = {
-        ESTIMATE: lambda: estimate_msg(est),
-        FORCE: lambda: force_msg(force),
-        OBSTACLE: lambda: obstacle_msg(obstacle),
-        FOLLOWER_STATE: lambda: state_msg(state),
+    pubs: dict[Topic[Any], Pub] = {
+        ESTIMATE: est,
+        FORCE: force,
+        OBSTACLE: obstacle,
+        FOLLOWER_STATE: state,
     }
     with running(motion.serve, settings, service_bus):
         wait_inboxes(spy, tuple(t.suffix for t in motion.SUBSCRIBES))
         inbox = spy.inboxes[topic.suffix]
         wait_subscribed(sender, inbox)
         wait_for(send_valid(-1))
-        result = flood(sender, inbox, valid[topic](), send_valid)
+        result = flood(sender, inbox, published(pubs[topic]), send_valid)
     assert_accounted(result)
 
 
@@ -525,7 +466,7 @@ def test_gateway_survives_a_flood_on_motion_command(make_bus, robot_id, zenoh_se
 
     def send_valid(rnd: int) -> Callable[[], bool]:
         left_mps = round(0.01 * (rnd + 2), 3)  # a distinct speed per round, to find its frame
-        pub.put(command_msg(pub, left_mps))
+        pub.put(msgs.motion_command(pub.header(), left_wheel_mps=left_mps))
         return lambda: any(
             abs(f.left_wheel_mm_s - left_mps * 1000) < 1e-3 for f in motion_frames(follower)
         )
@@ -537,7 +478,7 @@ def test_gateway_survives_a_flood_on_motion_command(make_bus, robot_id, zenoh_se
             wait_subscribed(sender, inbox)
             # Commands before the follower's READY are dropped by design: send until one passes.
             wait_for(lambda: wait_quietly(send_valid(-1)), timeout_s=10)
-            result = flood(sender, inbox, command_msg(pub, 0.1), send_valid)
+            result = flood(sender, inbox, published(pub), send_valid)
     finally:
         follower.close()
     assert_accounted(result)
@@ -608,7 +549,7 @@ def _record_flood(make_bus, robot_id, zenoh_settings, tmp_path, payloads: list[b
             sender.put_raw(key, payload, encodings[i % len(encodings)], block=True)
             sent[key] = sent.get(key, 0) + 1
         pub = sender.publisher(FORCE)
-        pub.put(force_msg(pub))
+        pub.put(published(pub))
         sent[FORCE.key(robot_id)] += 1
         want = sum(sent.values())
         wait_for(lambda: service_bus.counters()["received"] >= want, timeout_s=20)
@@ -617,10 +558,11 @@ def _record_flood(make_bus, robot_id, zenoh_settings, tmp_path, payloads: list[b
 
 
 def test_recorder_keeps_recording_through_a_flood(make_bus, robot_id, zenoh_settings, tmp_path):
+    topics: tuple[Topic[Any], ...] = (FORCE, MOTION_COMMAND, ZERO_FORCE)
     payloads = [
         p
-        for t in (FORCE, MOTION_COMMAND, ZERO_FORCE)
-        for p in malformed(t, _valid_for(t), FLOOD_COUNT // 3)
+        for t in topics
+        for p in malformed(t, valid_msg(t, msgs.header(source="flood")), FLOOD_COUNT // 3)
         if not p.startswith(b"[[[")
     ]
     sent, recorded, counters = _record_flood(make_bus, robot_id, zenoh_settings, tmp_path, payloads)
@@ -633,24 +575,3 @@ def test_recorder_survives_deeply_nested_json(make_bus, robot_id, zenoh_settings
         make_bus, robot_id, zenoh_settings, tmp_path, [b"[" * 100_000 + b"]" * 100_000]
     )
     assert {k: recorded.get(k, 0) for k in sent} == sent
-
-
-def _valid_for(topic: Topic[Any]) -> Message:
-    header = Header(**_header())
-    if topic is FORCE:
-        return ForceSample(
-            header=header, fx_n=1.0, fy_n=0.0, fz_n=0.0, mx_nm=0.0, my_nm=0.0, mz_nm=0.0, valid=True
-        )
-    if topic is MOTION_COMMAND:
-        return MotionCommand(
-            header=header,
-            left_wheel_mps=0.1,
-            right_wheel_mps=0.1,
-            lift_mps=0.0,
-            arm_mps=0.0,
-            outrigger="hold",
-            behavior=Behavior.MOVE,
-            deadline_ns=header.stamp_ns + 1,
-            estimate_seq=None,
-        )
-    return ZeroRequest(header=header)

@@ -21,21 +21,12 @@ from mcap.reader import make_reader
 
 from mcapkit.check import check
 from mcapkit.sink import SinkParams
-from schemas.messages import (
-    Behavior,
-    ForceSample,
-    Header,
-    IntentionEstimate,
-    Message,
-    MotionCommand,
-    RangeReadings,
-    StepLength,
-)
 from schemas.topics import ESTIMATE, FORCE, MOTION_COMMAND, RANGES, STEP_LENGTH, Topic
 from services.common.bus import Bus, Publisher, RawSample
 from services.recorder.service import RecorderSettings
 from services.recorder.service import serve as record
 from services.replay.service import ReplaySettings, play
+from tests import messages as msgs
 from tests.helpers import running, wait_for
 
 # The sim profile's rates [Hz].
@@ -47,52 +38,6 @@ RATES_HZ: dict[Topic[Any], float] = {
     ESTIMATE: 5.0,
 }
 DURATION_S = float(os.environ.get("LFR_RECORD_TEST_S", "3"))
-
-
-def _message(topic: Topic[Any], header: Header) -> Message:
-    if topic is FORCE:
-        return ForceSample(
-            header=header,
-            fx_n=1.0,
-            fy_n=-2.0,
-            fz_n=0.5,
-            mx_nm=0.01,
-            my_nm=0.0,
-            mz_nm=-0.02,
-            valid=True,
-        )
-    if topic is STEP_LENGTH:
-        return StepLength(header=header, step_length_mm=412.5, markers_found=2, valid=True)
-    if topic is RANGES:
-        return RangeReadings(header=header, sensors=())
-    if topic is MOTION_COMMAND:
-        return MotionCommand(
-            header=header,
-            left_wheel_mps=0.2,
-            right_wheel_mps=0.2,
-            lift_mps=0.0,
-            arm_mps=0.0,
-            outrigger="hold",
-            behavior=Behavior.MOVE,
-            deadline_ns=header.stamp_ns + 200_000_000,
-            estimate_seq=None,
-        )
-    return IntentionEstimate(
-        header=header,
-        movement=0.5,
-        arm=0.0,
-        risk=0.1,
-        movement_corrected=0.5,
-        arm_corrected=0.0,
-        risk_corrected=0.1,
-        behavior=Behavior.MOVE,
-        raw_behavior=Behavior.MOVE,
-        stale=False,
-        force_stamp_ns=None,
-        step_length_stamp_ns=None,
-        obstacle_stamp_ns=None,
-        oldest_input_age_s=None,
-    )
 
 
 def _publish_at_sim_rates(bus: Bus, duration_s: float, stop: threading.Event | None = None):
@@ -109,7 +54,7 @@ def _publish_at_sim_rates(bus: Bus, duration_s: float, stop: threading.Event | N
         for topic, rate_hz in RATES_HZ.items():
             while sent[topic] < elapsed_s * rate_hz:
                 pub = publishers[topic]
-                pub.put(_message(topic, pub.header()))
+                pub.put(msgs.message(topic.model, pub.header()))
                 sent[topic] += 1
         time.sleep(0.001)
     return {bus.key(topic): count for topic, count in sent.items()}
@@ -120,7 +65,7 @@ def _wait_until_recording(bus: Bus, directory: Path) -> None:
     probe: Publisher[Any] = bus.publisher(ESTIMATE)
 
     def probe_once() -> bool:
-        probe.put(_message(ESTIMATE, probe.header()))
+        probe.put(msgs.message(ESTIMATE.model, probe.header()))
         return any(directory.glob("*"))
 
     wait_for(probe_once)

@@ -21,9 +21,9 @@ import pytest
 from schemas.messages import (
     Behavior,
     ForceSample,
+    Header,
     IntentionEstimate,
     ObstaclePose,
-    RangeReading,
     RangeReadings,
     SimTruth,
 )
@@ -33,6 +33,7 @@ from services.common.runner import EXIT_DEVICE, run_service
 from services.common.settings import ZenohSettings
 from services.viz.scene import BEHAVIOR_MAP_TOPIC, SCENE_TOPIC, TRANSFORM_TOPIC
 from services.viz.service import VizSettings, serve
+from tests import messages as msgs
 from tests.foxglove_ws import FoxgloveClient, Received, foxglove_client
 from tests.helpers import free_tcp_port, running
 
@@ -40,20 +41,14 @@ STAMP_NS = 1_800_000_000_123_456_789  # float(STAMP_NS) != STAMP_NS
 PERIOD_S = 0.05
 
 
-def truth(header) -> SimTruth:
-    return SimTruth(
-        header=header,
+def truth(header: Header) -> SimTruth:
+    return msgs.sim_truth(
+        header,
         x_m=1.5,
         y_m=-0.5,
         heading_rad=math.pi / 2,
         left_wheel_mps=0.1,
         right_wheel_mps=0.1,
-        lift_position_m=0.0,
-        arm_position_m=0.0,
-        outriggers_deployed=False,
-        watchdog_tripped=False,
-        collisions=0,
-        in_collision=False,
         nearest_obstacle_m=0.4,
         last_command_age_s=0.02,
         commands_received=10,
@@ -64,39 +59,29 @@ def truth(header) -> SimTruth:
     )
 
 
-def ranges(header) -> RangeReadings:
-    return RangeReadings(
-        header=header,
-        sensors=(
-            RangeReading(position="front", range_mm=800, range_status=0, distance_m=0.8),
-            RangeReading(position="back", range_mm=8190, range_status=4, distance_m=None),
-        ),
-    )
+def ranges(header: Header) -> RangeReadings:
+    front, back = msgs.range_reading("front", 0.8), msgs.range_reading("back", None)
+    return msgs.range_readings(header, sensors=(front, back))
 
 
-def estimate(header) -> IntentionEstimate:
-    return IntentionEstimate(
-        header=header,
+def estimate(header: Header) -> IntentionEstimate:
+    return msgs.intention_estimate(
+        header,
         movement=0.6,
         arm=-0.2,
         risk=0.1,
         movement_corrected=0.55,
         arm_corrected=-0.1,
         risk_corrected=0.2,
-        behavior=Behavior.MOVE,
         raw_behavior=Behavior.AVOID_DURING_MOVEMENT,
-        stale=False,
         force_stamp_ns=STAMP_NS - 7,
-        step_length_stamp_ns=None,
         obstacle_stamp_ns=STAMP_NS - 11,
         oldest_input_age_s=0.01,
     )
 
 
-def force(header) -> ForceSample:
-    return ForceSample(
-        header=header, fx_n=1.0, fy_n=0.0, fz_n=-2.0, mx_nm=0.0, my_nm=0.0, mz_nm=0.0, valid=True
-    )
+def force(header: Header) -> ForceSample:
+    return msgs.force_sample(header, fx_n=1.0, fz_n=-2.0)
 
 
 @pytest.fixture

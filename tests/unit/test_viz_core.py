@@ -15,15 +15,10 @@ from schemas.messages import (
     MESSAGE_MODELS,
     Behavior,
     DeviceStatus,
-    Header,
     IntentionEstimate,
     MisoperationEpisode,
-    MotionCommand,
     ObstaclePose,
-    RangeReading,
-    RangeReadings,
     SimTruth,
-    StepLength,
 )
 from services.viz.foxglove_json import Time, time_json
 from services.viz.scene import (
@@ -42,9 +37,10 @@ from services.viz.scene import (
     truth_scene,
 )
 from services.viz.wire import channel_schema, decode, is_stamp, to_foxglove
+from tests import messages as msgs
 
 STAMP_NS = 1_800_000_000_987_654_321  # above 2**53: a double rounds it to a 256 ns step
-HEADER = Header(stamp_ns=STAMP_NS, seq=3, source="test")
+HEADER = msgs.header(STAMP_NS, seq=3)
 GEOMETRY = Geometry()
 
 
@@ -103,8 +99,8 @@ def test_the_stamps_converted_are_the_time_fields_of_the_contract() -> None:
 
 
 def _estimate(stale: bool = False) -> IntentionEstimate:
-    return IntentionEstimate(
-        header=HEADER,
+    return msgs.intention_estimate(
+        HEADER,
         movement=None if stale else 0.5,
         arm=None if stale else 0.0,
         risk=None if stale else 0.9,
@@ -115,7 +111,6 @@ def _estimate(stale: bool = False) -> IntentionEstimate:
         raw_behavior=Behavior.STOP if stale else Behavior.MOVE,
         stale=stale,
         force_stamp_ns=STAMP_NS - 1,
-        step_length_stamp_ns=None,
         obstacle_stamp_ns=0,
         oldest_input_age_s=None,
     )
@@ -132,20 +127,10 @@ EXAMPLES: list[BaseModel] = [
         kept_behavior=Behavior.STOP,
         samples=5,
     ),
-    MotionCommand(
-        header=HEADER,
-        left_wheel_mps=0.1,
-        right_wheel_mps=0.1,
-        lift_mps=0.0,
-        arm_mps=0.0,
-        outrigger="hold",
-        behavior=Behavior.MOVE,
-        deadline_ns=STAMP_NS + 1,
-        estimate_seq=None,
-    ),
+    msgs.motion_command(HEADER, deadline_in_ns=1),
     # A counter named like a stamp is a counter: only the schema's stamp fields convert.
     DeviceStatus(header=HEADER, device="x", state="ok", counters={"wait_ns": 5}),
-    StepLength(header=HEADER, step_length_mm=None, markers_found=1, valid=False),
+    msgs.step_length(HEADER, step_length_mm=None, markers_found=1, valid=False),
 ]
 
 
@@ -180,22 +165,12 @@ def test_decode_by_the_encoding_schema_name() -> None:
 
 
 def _truth(heading_rad: float = 0.0, colliding: bool = False) -> SimTruth:
-    return SimTruth(
-        header=HEADER,
+    return msgs.sim_truth(
+        HEADER,
         x_m=2.0,
         y_m=1.0,
         heading_rad=heading_rad,
-        left_wheel_mps=0.0,
-        right_wheel_mps=0.0,
-        lift_position_m=0.0,
-        arm_position_m=0.0,
-        outriggers_deployed=False,
-        watchdog_tripped=False,
-        collisions=0,
         in_collision=colliding,
-        nearest_obstacle_m=None,
-        last_command_age_s=None,
-        commands_received=0,
         obstacles=(ObstaclePose(kind="wall", x_m=0.0, y_m=3.0, radius_m=1.5),),
     )
 
@@ -232,13 +207,8 @@ def test_the_truth_scene_draws_obstacles_footprint_and_four_cones() -> None:
 
 
 def test_ranges_draw_only_valid_readings_at_their_distance() -> None:
-    readings = RangeReadings(
-        header=HEADER,
-        sensors=(
-            RangeReading(position="right", range_mm=500, range_status=0, distance_m=0.5),
-            RangeReading(position="front", range_mm=8191, range_status=4, distance_m=None),
-        ),
-    )
+    right, front = msgs.range_reading("right", 0.5), msgs.range_reading("front", None)
+    readings = msgs.range_readings(HEADER, sensors=(right, front))
     (entity,) = ranges_scene(readings, GEOMETRY).entities
     ray, arc = entity.lines
     assert (ray.points[1].x, ray.points[1].y) == pytest.approx((0.0, -GEOMETRY.width_m / 2 - 0.5))
@@ -246,7 +216,7 @@ def test_ranges_draw_only_valid_readings_at_their_distance() -> None:
         math.hypot(p.x, p.y + GEOMETRY.width_m / 2) == pytest.approx(0.5) for p in arc.points
     )
     assert [t.text for t in entity.texts] == ["right 0.50 m"]
-    empty = RangeReadings(header=HEADER, sensors=readings.sensors[1:])
+    empty = msgs.range_readings(HEADER, sensors=readings.sensors[1:])
     assert ranges_scene(empty, GEOMETRY).entities[0].lines == ()
 
 
