@@ -46,6 +46,7 @@ import threading
 import time
 import uuid
 from multiprocessing.connection import Connection
+from pathlib import Path
 
 import numpy as np
 import zenoh
@@ -59,6 +60,7 @@ from services.sim_leptrino.service import BATCH_S
 from tests.helpers import free_tcp_port
 from tools.sim import stop_all
 
+REPO = Path(__file__).resolve().parents[1]  # the children's cwd: bench is not installed
 PIPELINE = (
     "services.sim_leptrino",
     "services.leader_sensor",
@@ -154,7 +156,7 @@ def spawn(args: list[str], env: dict[str, str], normal: bool = False) -> subproc
     """``python args``, in this process's scheduling class or, if ``normal``, the normal one
     (a child inherits SCHED_FIFO)."""
     chrt = ["chrt", "--other", "0"] if normal else []
-    proc = subprocess.Popen([*chrt, sys.executable, *args], env=env)
+    proc = subprocess.Popen([*chrt, sys.executable, *args], env=env, cwd=REPO)
     time.sleep(0.3)
     return proc
 
@@ -313,7 +315,7 @@ def run_bare(seconds: float, warmup_s: float) -> np.ndarray:
     hub = _session(endpoint, listen=True)
     server = socket.create_server(("127.0.0.1", 0))
     port, prefix = server.getsockname()[1], "bare" + uuid.uuid4().hex[:6]
-    me = [os.path.abspath(__file__), "--role"]
+    me = ["-m", "bench.bench_e2e_latency", "--role"]
     env = dict(os.environ)
     children = [
         spawn([*me, "writer", endpoint, f"{prefix}/b", str(port)], env),
