@@ -24,6 +24,7 @@ from schemas.topics import FORCE
 from services.common.bus import Bus
 from services.common.settings import ZenohSettings
 from tests.helpers import free_tcp_port
+from tests.messages import force_sample
 
 
 def _pair() -> tuple[Bus, Bus]:
@@ -35,16 +36,8 @@ def _pair() -> tuple[Bus, Bus]:
 
 
 def _sample(pub) -> ForceSample:
-    return ForceSample(
-        header=pub.header(),
-        fx_n=1.5,
-        fy_n=-0.25,
-        fz_n=3.0,
-        mx_nm=0.01,
-        my_nm=0.0,
-        mz_nm=0.02,
-        valid=True,
-    )
+    """The one payload both paths carry, every axis non-zero as a real sample's."""
+    return force_sample(pub.header(), fx_n=1.5, fy_n=-0.25, fz_n=3.0, mx_nm=0.01, mz_nm=0.02)
 
 
 def bus_hops(inbox, pub, b: Bus, count: int) -> list[float]:

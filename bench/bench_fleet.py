@@ -64,7 +64,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 import zenoh
@@ -72,19 +72,7 @@ import zenoh
 from bench import bench_compose_rates as rates
 from bench import bench_hops as hops
 from bench.soak import KeyCount
-from schemas.messages import (
-    Behavior,
-    FollowerState,
-    ForceSample,
-    Header,
-    IntentionEstimate,
-    Message,
-    MotionCommand,
-    ObstacleState,
-    RangeReading,
-    RangeReadings,
-    StepLength,
-)
+from schemas.messages import ForceSample, Header, Message, MotionCommand, RangeReadings
 from schemas.topics import (
     ESTIMATE,
     FOLLOWER_STATE,
@@ -97,10 +85,9 @@ from schemas.topics import (
 )
 from services.common.bus import Bus, BusError, Publisher, RawInbox, RawSample
 from services.common.settings import ZenohSettings
+from tests import messages as msgs
 from tests.helpers import free_tcp_port
 from tools.sim import stop_all
-
-M = TypeVar("M", bound=Message)
 
 REPO = Path(__file__).resolve().parent.parent
 ROUTER_CONFIG = REPO / "config" / "zenoh" / "router.json5"
@@ -118,69 +105,41 @@ _TALLY = re.compile(
 # --------------------------------------------------------------------------- one robot
 
 
-def _sensors() -> tuple[RangeReading, ...]:
-    return (
-        RangeReading(position="front", range_mm=1600, range_status=0, distance_m=1.6),
-        RangeReading(position="back", range_mm=8190, range_status=4, distance_m=None),
-        RangeReading(position="left", range_mm=8190, range_status=4, distance_m=None),
-        RangeReading(position="right", range_mm=8190, range_status=4, distance_m=None),
-    )
-
-
 def force(h: Header) -> ForceSample:
-    return ForceSample(
-        header=h, fx_n=6.0, fy_n=8.0, fz_n=0.1, mx_nm=0.01, my_nm=-0.02, mz_nm=0.0, valid=True
-    )
-
-
-def step_length(h: Header) -> StepLength:
-    return StepLength(header=h, step_length_mm=450.0, markers_found=2, valid=True)
+    """A push with every axis non-zero, so the payload is as long as a real one."""
+    return msgs.force_sample(h, fx_n=6.0, fy_n=8.0, fz_n=0.1, mx_nm=0.01, my_nm=-0.02)
 
 
 def ranges(h: Header) -> RangeReadings:
-    return RangeReadings(header=h, sensors=_sensors())
-
-
-def _with_header(msg: M, h: Header) -> M:
-    return msg.model_copy(update={"header": h})
-
-
-def obstacle(h: Header) -> ObstacleState:
-    return _with_header(hops.obstacles(h.stamp_ns), h)
-
-
-def follower_state(h: Header) -> FollowerState:
-    return _with_header(hops.follower(h.stamp_ns), h)
+    """A wall 1.6 m ahead, as :func:`bench.bench_hops.obstacles` has it."""
+    sensors = tuple(
+        msgs.range_reading(p, 1.6 if p == "front" else None)
+        for p in ("front", "back", "left", "right")
+    )
+    return msgs.range_readings(h, sensors=sensors)
 
 
 def command(h: Header) -> MotionCommand:
-    return MotionCommand(
-        header=h,
+    return msgs.motion_command(
+        h,
         left_wheel_mps=0.2,
         right_wheel_mps=0.25,
-        lift_mps=0.0,
-        arm_mps=0.0,
         outrigger="retract",
-        behavior=Behavior.MOVE,
-        deadline_ns=h.stamp_ns + 100_000_000,
+        deadline_in_ns=100_000_000,
         estimate_seq=h.seq // 10,
     )
-
-
-def estimate(h: Header) -> IntentionEstimate:
-    return _with_header(hops.estimate(h.stamp_ns, h.seq), h)
 
 
 Build = Callable[[Header], Message]
 # Each key of one robot: its topic, its message, its rate [Hz] (the sim profile's).
 STREAMS: tuple[tuple[Topic[Any], Build, float], ...] = (
     (FORCE, force, 1200.0),
-    (STEP_LENGTH, step_length, 30.0),
+    (STEP_LENGTH, msgs.step_length, 30.0),
     (RANGES, ranges, 30.0),
-    (OBSTACLE, obstacle, 30.0),
-    (FOLLOWER_STATE, follower_state, 30.0),
+    (OBSTACLE, hops.obstacles, 30.0),
+    (FOLLOWER_STATE, hops.follower, 30.0),
     (MOTION_COMMAND, command, 50.0),
-    (ESTIMATE, estimate, 5.0),
+    (ESTIMATE, hops.estimate, 5.0),
 )
 RATES: dict[str, float] = {topic.suffix: rate for topic, _, rate in STREAMS}
 

@@ -40,11 +40,12 @@ from pathlib import Path
 
 import zenoh
 
-from schemas.messages import Behavior, DeviceStatus, Header, MotionCommand
+from schemas.messages import DeviceStatus, MotionCommand
 from schemas.topics import FOLLOWER_LINK, MOTION_COMMAND
 from services.common.bus import Bus, zenoh_config
 from services.common.settings import ZenohSettings
 from services.gateway import protocol as pr
+from tests import messages as msgs
 from tests.helpers import free_tcp_port
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -69,16 +70,13 @@ def index_of(frame: pr.MotionFrame) -> int:
 
 def command(index: int, stamp_ns: int) -> MotionCommand:
     left, right = wheel_mm_s(index)
-    return MotionCommand(
-        header=Header(stamp_ns=stamp_ns, seq=index, source="bench"),
+    return msgs.motion_command(
+        msgs.header(stamp_ns, seq=index, source="bench"),
         left_wheel_mps=left / 1000,
         right_wheel_mps=right / 1000,
         lift_mps=0.01,
-        arm_mps=0.0,
         outrigger="deploy",
-        behavior=Behavior.MOVE,
-        deadline_ns=stamp_ns + DEADLINE_NS,
-        estimate_seq=None,
+        deadline_in_ns=DEADLINE_NS,
     )
 
 
@@ -308,7 +306,8 @@ def main() -> None:
     logs = Path(tempfile.mkdtemp(prefix="bench_gateway_"))
     status = hub.subscribe(FOLLOWER_LINK)
     bare_args = [
-        "bench/bench_gateway.py",
+        "-m",
+        "bench.bench_gateway",
         "--bare-child",
         endpoint,
         bare_key,

@@ -71,6 +71,7 @@ from schemas.messages import (
     Behavior,
     FollowerState,
     ForceSample,
+    Header,
     IntentionEstimate,
     Message,
     MotionCommand,
@@ -438,10 +439,11 @@ def run_tick_poll(
 # --------------------------------------------------------------------------- 5-6 motion
 
 
-def estimate(stamp_ns: int, seq: int) -> IntentionEstimate:
+def estimate(h: Header) -> IntentionEstimate:
     """A fresh "move" estimate, as intention publishes it while the operator pushes."""
+    stamp_ns = h.stamp_ns
     return msgs.intention_estimate(
-        msgs.header(stamp_ns, seq=seq, source="intention"),
+        h,
         movement=0.71,
         arm=0.12,
         risk=0.05,
@@ -455,10 +457,10 @@ def estimate(stamp_ns: int, seq: int) -> IntentionEstimate:
     )
 
 
-def obstacles(stamp_ns: int) -> ObstacleState:
+def obstacles(h: Header) -> ObstacleState:
     """The gateway's four sensors: a wall 1.6 m ahead, nothing in range elsewhere."""
     return msgs.obstacle_state(
-        msgs.header(stamp_ns, source="gateway"),
+        h,
         sensors=(
             msgs.obstacle_reading("front", 1.6),
             msgs.obstacle_reading("back"),
@@ -468,10 +470,10 @@ def obstacles(stamp_ns: int) -> ObstacleState:
     )
 
 
-def follower(stamp_ns: int) -> FollowerState:
+def follower(h: Header) -> FollowerState:
     """The follower's report: outriggers up, no fault."""
     return msgs.follower_state(
-        msgs.header(stamp_ns, source="gateway"),
+        h,
         left_wheel_mps=0.05,
         right_wheel_mps=0.11,
         uptime_ms=120_000,
@@ -484,7 +486,7 @@ def _restamped(msg: ForceSample, stamp_ns: int) -> ForceSample:
 
 def run_estimate_decode(rows: dict[str, Row], inbox: Inbox[IntentionEstimate], n: int) -> None:
     """``Inbox._decode`` of one IntentionEstimate, as motion's ``latest()`` runs it."""
-    payload = estimate(now_ns(), 0).model_dump_json().encode()
+    payload = estimate(msgs.header(source="intention")).model_dump_json().encode()
     raw = RawSample(inbox.topic.key("bench"), payload, "application/json", 0)
     for k in range(WARMUP + n):
         t0 = clock()
@@ -502,7 +504,9 @@ def run_motion(
     for k in range(WARMUP + n):
         now = now_ns()
         force = _restamped(forces[k % len(forces)], now - 400_000)
-        est, obs, state_msg = estimate(now - 50_000_000, k), obstacles(now), follower(now)
+        est = estimate(msgs.header(now - 50_000_000, seq=k, source="intention"))
+        gateway = msgs.header(now, source="gateway")
+        obs, state_msg = obstacles(gateway), follower(gateway)
         t0 = clock()
         state, sp = gen.step(
             state,

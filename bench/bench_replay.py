@@ -21,17 +21,7 @@ from pathlib import Path
 from mcap.reader import make_reader
 
 from mcapkit.sink import McapSink, SchemaSpec, SinkParams
-from schemas.messages import (
-    Behavior,
-    Header,
-    IntentionEstimate,
-    Message,
-    MotionCommand,
-    RangeReading,
-    RangeReadings,
-    StepLength,
-)
-from schemas.messages import ForceSample as Force
+from schemas.messages import Header, Message
 from services.replay.source import (
     Pacing,
     RecordedMessage,
@@ -40,6 +30,7 @@ from services.replay.source import (
     schedule,
     window,
 )
+from tests import messages as msgs
 
 T0_NS = 1_767_225_600_000_000_000
 RATES_HZ = {
@@ -52,56 +43,32 @@ RATES_HZ = {
 
 
 def _model(suffix: str, header: Header, i: int) -> Message:
+    """Values that vary with ``i``, so payloads differ as recorded ones do."""
     x = (i % 1000) / 1000.0
     if suffix == "leader/force":
-        return Force(
-            header=header,
+        return msgs.force_sample(
+            header,
             fx_n=3.25 * x,
             fy_n=-1.5 + x,
             fz_n=0.125,
             mx_nm=0.01 * x,
             my_nm=-0.002,
             mz_nm=0.0005 * i % 7,
-            valid=True,
         )
     if suffix == "leader/step_length":
-        return StepLength(
-            header=header, step_length_mm=350.0 + 100 * x, markers_found=2, valid=True
-        )
+        return msgs.step_length(header, step_length_mm=350.0 + 100 * x)
     if suffix == "follower/ranges":
-        sensors = tuple(
-            RangeReading(
-                position=p,
-                range_mm=800 + i % 400,
-                range_status=0,
-                distance_m=0.8 + (i % 400) / 1000,
-            )
-            for p in ("front", "back", "left", "right")
-        )
-        return RangeReadings(header=header, sensors=sensors)
+        d = 0.8 + (i % 400) / 1000
+        sensors = tuple(msgs.range_reading(p, d) for p in ("front", "back", "left", "right"))
+        return msgs.range_readings(header, sensors=sensors)
     if suffix == "motion/command":
-        return MotionCommand(
-            header=header,
-            left_wheel_mps=0.2 * x,
-            right_wheel_mps=0.2 * x,
-            lift_mps=0.0,
-            arm_mps=0.0,
-            outrigger="hold",
-            behavior=Behavior.MOVE,
-            deadline_ns=header.stamp_ns + 200_000_000,
-            estimate_seq=i // 10,
+        return msgs.motion_command(
+            header, left_wheel_mps=0.2 * x, right_wheel_mps=0.2 * x, estimate_seq=i // 10
         )
-    return IntentionEstimate(
-        header=header,
+    return msgs.intention_estimate(
+        header,
         movement=x,
-        arm=0.0,
-        risk=0.1,
         movement_corrected=x,
-        arm_corrected=0.0,
-        risk_corrected=0.1,
-        behavior=Behavior.MOVE,
-        raw_behavior=Behavior.MOVE,
-        stale=False,
         force_stamp_ns=header.stamp_ns,
         step_length_stamp_ns=header.stamp_ns,
         obstacle_stamp_ns=header.stamp_ns,
@@ -118,7 +85,7 @@ def sim_messages(seconds: float) -> Iterator[tuple[str, str, bytes, int, int]]:
     )
     for offset_ns, suffix, i in events:
         stamp_ns = T0_NS + offset_ns
-        model = _model(suffix, Header(stamp_ns=stamp_ns, seq=i, source="bench"), i)
+        model = _model(suffix, msgs.header(stamp_ns, seq=i, source="bench"), i)
         payload = model.model_dump_json().encode()
         yield f"lfr/r1/{suffix}", type(model).__name__, payload, stamp_ns + 150_000, i
 

@@ -24,6 +24,7 @@ from schemas.messages import (
     RangeReading,
     RangeReadings,
     SensorPosition,
+    SensorStatus,
     SimTruth,
     StepLength,
     ZeroRequest,
@@ -34,6 +35,7 @@ M = TypeVar("M", bound=Message)
 
 OUT_OF_RANGE_MM = 8190  # VL53L0X: nothing in range
 OUT_OF_RANGE_STATUS = 4  # VL53L0X phase fail: the reading is not a distance
+NO_STATUS_BITS = SensorStatus()  # Leptrino: no calibration error, sensor error or over-load
 
 
 def header(stamp_ns: int | None = None, *, seq: int = 0, source: str = "test") -> Header:
@@ -50,6 +52,7 @@ def force_sample(
     mx_nm: float = 0.0,
     my_nm: float = 0.0,
     mz_nm: float = 0.0,
+    status: SensorStatus = NO_STATUS_BITS,
     valid: bool = True,
 ) -> ForceSample:
     return ForceSample(
@@ -60,6 +63,7 @@ def force_sample(
         mx_nm=mx_nm,
         my_nm=my_nm,
         mz_nm=mz_nm,
+        status=status,
         valid=valid,
     )
 

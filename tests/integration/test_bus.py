@@ -6,16 +6,10 @@ import threading
 import time
 from typing import Any
 
-from schemas.messages import ForceSample, StepLength
 from schemas.topics import FORCE, STEP_LENGTH
 from services.common.bus import sleep_decoding
 from tests.helpers import wait_for
-
-
-def _force(pub, fx: float) -> ForceSample:
-    return ForceSample(
-        header=pub.header(), fx_n=fx, fy_n=0, fz_n=0, mx_nm=0, my_nm=0, mz_nm=0, valid=True
-    )
+from tests.messages import force_sample, step_length
 
 
 def test_typed_round_trip_keeps_order_and_sequence(make_bus, robot_id):
@@ -25,13 +19,13 @@ def test_typed_round_trip_keeps_order_and_sequence(make_bus, robot_id):
     got: list[Any] = []
 
     def send_until_heard():
-        pub.put(_force(pub, -1.0))
+        pub.put(force_sample(pub.header(), fx_n=-1.0))
         got.extend(inbox.poll())
         return got
 
     wait_for(send_until_heard)  # discovery takes a moment
     for i in range(50):
-        pub.put(_force(pub, float(i)))
+        pub.put(force_sample(pub.header(), fx_n=float(i)))
     wait_for(lambda: got.extend(inbox.poll()) or (got and got[-1].msg.fx_n == 49.0))
     tail = [r.msg for r in got if r.msg.fx_n >= 0]
     assert [m.fx_n for m in tail] == [float(i) for i in range(50)]
@@ -47,14 +41,11 @@ def test_invalid_payloads_are_counted_and_dropped_while_valid_ones_flow(make_bus
     pub = pub_bus.publisher(STEP_LENGTH)
     key = f"lfr/{robot_id}/leader/step_length"
 
-    def valid(mm: float) -> StepLength:
-        return StepLength(header=pub.header(), step_length_mm=mm, markers_found=2, valid=True)
-
-    wait_for(lambda: pub.put(valid(1.0)) or inbox.poll())
+    wait_for(lambda: pub.put(step_length(pub.header(), step_length_mm=1.0)) or inbox.poll())
     bad = [b"{not json", b'{"header": 3}', b'{"step_length_mm": "x"}', b"\xff" * 10, b""]
     for payload in bad:
         pub_bus.put_raw(key, payload, "application/json")
-        pub.put(valid(200.0))
+        pub.put(step_length(pub.header(), step_length_mm=200.0))
     heard: list[Any] = []
     after = lambda: [r for r in heard if r.msg.step_length_mm == 200.0]  # noqa: E731
     wait_for(lambda: heard.extend(inbox.poll()) or len(after()) >= len(bad))
@@ -65,7 +56,7 @@ def test_invalid_payloads_are_counted_and_dropped_while_valid_ones_flow(make_bus
 def test_publisher_rejects_wrong_model(make_bus):
     bus = make_bus("pub")
     pub = bus.publisher(FORCE)
-    wrong = StepLength(header=pub.header(), step_length_mm=1.0, markers_found=2, valid=True)
+    wrong = step_length(pub.header())
     try:
         pub.put(wrong)
     except TypeError as exc:
@@ -78,12 +69,12 @@ def test_sleep_decoding_decodes_while_waiting_and_returns_on_time_or_stop(make_b
     sub_bus, pub_bus = make_bus("sub"), make_bus("pub")
     inbox = sub_bus.subscribe(FORCE)
     pub = pub_bus.publisher(FORCE)
-    wait_for(lambda: pub.put(_force(pub, -1.0)) or inbox.poll())
+    wait_for(lambda: pub.put(force_sample(pub.header(), fx_n=-1.0)) or inbox.poll())
     stop = threading.Event()
 
     def publish_during_the_sleep() -> None:
         for i in range(20):
-            pub.put(_force(pub, float(i)))
+            pub.put(force_sample(pub.header(), fx_n=float(i)))
             time.sleep(0.005)
 
     sender = threading.Thread(target=publish_during_the_sleep)

@@ -11,7 +11,7 @@ from typing import TypeVar
 
 import pytest
 
-from schemas.messages import Behavior, DeviceStatus, MotionCommand, ObstacleState, RangeReadings
+from schemas.messages import DeviceStatus, MotionCommand, ObstacleState, RangeReadings
 from schemas.topics import FOLLOWER_LINK, FOLLOWER_STATE, MOTION_COMMAND, OBSTACLE, RANGES
 from services.common.bus import Bus
 from services.common.clock import now_ns
@@ -19,6 +19,7 @@ from services.common.settings import ZenohSettings
 from services.gateway import protocol as pr
 from services.gateway.service import NAME, GatewaySettings, serve
 from tests.helpers import running, wait_for
+from tests.messages import motion_command
 
 _F = TypeVar("_F", bound=pr.Frame)
 
@@ -115,17 +116,14 @@ def settings_for(robot_id: str, zenoh: ZenohSettings, port: int) -> GatewaySetti
 
 
 def command(pub, deadline_in_s: float = 0.1, left: float = 0.25) -> MotionCommand:
-    now = now_ns()
-    return MotionCommand(
-        header=pub.header(now),
+    """The command whose wheel, lift and outrigger values the forwarding test asserts."""
+    return motion_command(
+        pub.header(),
         left_wheel_mps=left,
         right_wheel_mps=-0.25,
         lift_mps=0.01,
-        arm_mps=0.0,
         outrigger="deploy",
-        behavior=Behavior.MOVE,
-        deadline_ns=now + int(deadline_in_s * 1e9),
-        estimate_seq=None,
+        deadline_in_ns=int(deadline_in_s * 1e9),
     )
 
 
@@ -276,20 +274,6 @@ def test_malformed_commands_counted_and_dropped(
         wait_for(lambda: gw_bus.counters()["invalid"] == 2)
 
 
-def stamped_command(pub, stamp_ns: int, deadline_ns: int, left: float) -> MotionCommand:
-    return MotionCommand(
-        header=pub.header(stamp_ns),
-        left_wheel_mps=left,
-        right_wheel_mps=0.0,
-        lift_mps=0.0,
-        arm_mps=0.0,
-        outrigger="hold",
-        behavior=Behavior.MOVE,
-        deadline_ns=deadline_ns,
-        estimate_seq=None,
-    )
-
-
 def test_fresh_gateway_forwards_no_stale_or_future_command_and_is_not_locked_out(
     make_bus: Callable[[str], Bus],
     robot_id: str,
@@ -308,8 +292,9 @@ def test_fresh_gateway_forwards_no_stale_or_future_command_and_is_not_locked_out
         wait_for(lambda: (s := last_status(status)) is not None and s.state == "ok")
         for _ in range(10):
             now = now_ns()
-            pub.put(stamped_command(pub, now - 10**9, now + hour_ns, left=0.1))
-            pub.put(stamped_command(pub, now + 10 * 10**9, now + hour_ns, left=0.2))
+            stale, future = pub.header(now - 10**9), pub.header(now + 10 * 10**9)
+            pub.put(motion_command(stale, left_wheel_mps=0.1, deadline_in_ns=hour_ns))
+            pub.put(motion_command(future, left_wheel_mps=0.2, deadline_in_ns=hour_ns))
             time.sleep(0.01)
         for _ in range(10):
             pub.put(command(pub, left=0.3))

@@ -5,61 +5,12 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from schemas.messages import (
-    Behavior,
-    ForceSample,
-    IntentionEstimate,
-    ObstacleReading,
-    ObstacleState,
-)
+from schemas.messages import Behavior
 from schemas.topics import ESTIMATE, FORCE, MOTION_COMMAND, OBSTACLE
 from services.common.clock import now_ns
 from services.motion.service import NAME, MotionSettings, serve
 from tests.helpers import running, wait_for
-
-
-def estimate(pub, behavior: str = "move", risk: float = -0.5) -> IntentionEstimate:
-    return IntentionEstimate(
-        header=pub.header(),
-        movement=0.5,
-        arm=-0.5,
-        risk=risk,
-        movement_corrected=0.5,
-        arm_corrected=-0.5,
-        risk_corrected=risk,
-        behavior=Behavior(behavior),
-        raw_behavior=Behavior(behavior),
-        stale=False,
-        force_stamp_ns=None,
-        step_length_stamp_ns=None,
-        obstacle_stamp_ns=None,
-        oldest_input_age_s=0.0,
-    )
-
-
-def force(pub, fx: float) -> ForceSample:
-    return ForceSample(
-        header=pub.header(),
-        fx_n=fx,
-        fy_n=0.0,
-        fz_n=0.0,
-        mx_nm=0.0,
-        my_nm=0.0,
-        mz_nm=0.0,
-        valid=True,
-    )
-
-
-def clear(pub, front_m: float | None = None, front_v: float = 0.0) -> ObstacleState:
-    sensors = tuple(
-        ObstacleReading(
-            position=p,
-            distance_m=front_m if p == "front" else None,
-            approach_velocity_mps=front_v if p == "front" else 0.0,
-        )
-        for p in ("front", "back", "left", "right")
-    )
-    return ObstacleState(header=pub.header(), sensors=sensors)
+from tests.messages import force_sample, intention_estimate, obstacle_reading, obstacle_state
 
 
 class Operator:
@@ -80,9 +31,16 @@ class Operator:
         front_m: float | None = None,
         front_v: float = 0.0,
     ) -> None:
-        self.est.put(estimate(self.est, behavior))
-        self.force.put(force(self.force, fx))
-        self.obs.put(clear(self.obs, front_m, front_v))
+        b = Behavior(behavior)
+        self.est.put(
+            intention_estimate(
+                self.est.header(), risk=-0.5, risk_corrected=-0.5, behavior=b, raw_behavior=b
+            )
+        )
+        self.force.put(force_sample(self.force.header(), fx_n=fx))
+        front = obstacle_reading("front", front_m, approach_velocity_mps=front_v)
+        sensors = (front, *(obstacle_reading(p) for p in ("back", "left", "right")))
+        self.obs.put(obstacle_state(self.obs.header(), sensors=sensors))
 
 
 def settings(robot_id, zenoh_settings) -> MotionSettings:

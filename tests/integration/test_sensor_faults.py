@@ -34,15 +34,7 @@ import numpy as np
 import pytest
 import yaml
 
-from schemas.messages import (
-    ForceSample,
-    Header,
-    IntentionEstimate,
-    ObstacleReading,
-    ObstacleState,
-    SensorStatus,
-    StepLength,
-)
+from schemas.messages import ForceSample, IntentionEstimate, SensorStatus
 from schemas.topics import ESTIMATE, FORCE, OBSTACLE
 from services.intention import service as intention
 from services.intention.inputs import FreezeWatch, gather
@@ -55,6 +47,7 @@ from services.vision import service as vision
 from services.vision.frames import FrameSource
 from services.vision.sim_camera import SimCameraParams, render_frame
 from tests.helpers import running, wait_for
+from tests.messages import force_sample, header, obstacle_state, step_length
 
 MAX_AGE_S = 0.3
 RATE_HZ = 20.0
@@ -150,8 +143,7 @@ class Leader:
         self.buses = (make_bus("leader_sensor"), make_bus("vision"), make_bus("intention"))
 
     def pump(self) -> list[IntentionEstimate]:
-        far = ObstacleReading(position="front", distance_m=None, approach_velocity_mps=0.0)
-        self.obstacle.put(ObstacleState(header=self.obstacle.header(), sensors=(far,)))
+        self.obstacle.put(obstacle_state(self.obstacle.header()))  # nothing in range
         self.seen += [r.msg for r in self.estimates.poll()]
         self.force_seen += [r.msg for r in self.forces.poll()]
         return self.seen
@@ -265,35 +257,16 @@ def test_camera_stopping_goes_stale_by_age(leader: Leader) -> None:
 # --------------------------------------------------------------------------- pure helpers
 
 
-def _force(stamp_ns: int, fx: float, over: bool = False) -> ForceSample:
-    return ForceSample(
-        header=Header(stamp_ns=stamp_ns, seq=0, source="t"),
-        fx_n=fx,
-        fy_n=0.0,
-        fz_n=0.0,
-        mx_nm=0.0,
-        my_nm=0.0,
-        mz_nm=0.0,
-        valid=True,
-        status=SensorStatus(over_rated_load=over),
-    )
-
-
 def test_freeze_watch_measures_identical_runs_and_gather_stops_past_the_limit() -> None:
     watch = FreezeWatch()
     for k in range(5):  # 0.4 s of the same values at 10 Hz
-        latest = _force(k * 100_000_000, 12.0)
+        latest = force_sample(header(k * 100_000_000), fx_n=12.0)
         watch = watch.update(latest)
     assert watch.unchanged_s(latest) == pytest.approx(0.4)
-    moved = _force(500_000_000, 12.05)
+    moved = force_sample(header(500_000_000), fx_n=12.05)
     assert watch.update(moved).unchanged_s(moved) == 0.0
-    step = StepLength(
-        header=Header(stamp_ns=400_000_000, seq=0, source="t"),
-        step_length_mm=450.0,
-        markers_found=2,
-        valid=True,
-    )
-    obstacle = ObstacleState(header=Header(stamp_ns=400_000_000, seq=0, source="t"), sensors=())
+    step = step_length(header(400_000_000))
+    obstacle = obstacle_state(header(400_000_000), sensors=())
     now = 400_000_000
     kept = gather(latest, step, obstacle, now, 0.5, unchanged_s=0.4, frozen_after_s=None)
     stopped = gather(latest, step, obstacle, now, 0.5, unchanged_s=0.4, frozen_after_s=0.3)
@@ -303,21 +276,24 @@ def test_freeze_watch_measures_identical_runs_and_gather_stops_past_the_limit() 
 
 def test_gather_stops_on_over_load_and_on_future_stamps() -> None:
     now = 10_000_000_000
-    step = StepLength(
-        header=Header(stamp_ns=now, seq=0, source="t"),
-        step_length_mm=450.0,
-        markers_found=2,
-        valid=True,
-    )
-    obstacle = ObstacleState(header=Header(stamp_ns=now, seq=0, source="t"), sensors=())
-    assert gather(_force(now, 12.0), step, obstacle, now, 0.5).inputs is not None
-    over = gather(_force(now, 12.0, over=True), step, obstacle, now, 0.5)
+    over_load = SensorStatus(over_rated_load=True)
+    step = step_length(header(now))
+    obstacle = obstacle_state(header(now), sensors=())
+    assert gather(force_sample(header(now), fx_n=12.0), step, obstacle, now, 0.5).inputs is not None
+    over = gather(force_sample(header(now), fx_n=12.0, status=over_load), step, obstacle, now, 0.5)
     assert over.inputs is None and "rating" in over.stale_reason
-    ahead = gather(_force(now + 2_000_000_000, 12.0), step, obstacle, now, 0.5)
+    ahead = gather(force_sample(header(now + 2_000_000_000), fx_n=12.0), step, obstacle, now, 0.5)
     assert ahead.inputs is None and "future" in ahead.stale_reason
-    slightly = gather(_force(now + 40_000_000, 12.0), step, obstacle, now, 0.5)
+    slightly = gather(force_sample(header(now + 40_000_000), fx_n=12.0), step, obstacle, now, 0.5)
     assert slightly.inputs is not None  # clock offsets within the 50 ms tolerance pass
-    beyond = gather(_force(now + 100_000_000, 12.0), step, obstacle, now, 0.5)
+    beyond = gather(force_sample(header(now + 100_000_000), fx_n=12.0), step, obstacle, now, 0.5)
     assert beyond.inputs is None and "future" in beyond.stale_reason
-    wider = gather(_force(now + 100_000_000, 12.0), step, obstacle, now, 0.5, clock_tolerance_s=0.2)
+    wider = gather(
+        force_sample(header(now + 100_000_000), fx_n=12.0),
+        step,
+        obstacle,
+        now,
+        0.5,
+        clock_tolerance_s=0.2,
+    )
     assert wider.inputs is not None

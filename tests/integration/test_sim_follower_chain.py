@@ -17,7 +17,7 @@ from typing import Any
 import pytest
 import yaml
 
-from schemas.messages import Behavior, ForceSample, IntentionEstimate
+from schemas.messages import Behavior
 from schemas.topics import ESTIMATE, FORCE, SIM_TRUTH
 from services.gateway.service import GatewaySettings
 from services.gateway.service import serve as gateway_serve
@@ -26,6 +26,7 @@ from services.motion.service import serve as motion_serve
 from services.sim_follower.service import SimFollowerSettings
 from services.sim_follower.service import serve as sim_serve
 from tests.helpers import free_tcp_port, running, wait_for
+from tests.messages import force_sample, intention_estimate
 
 WATCHDOG_S = 0.25
 STEP_S = 0.01
@@ -56,36 +57,13 @@ class Operator:
         self.est, self.force = bus.publisher(ESTIMATE), bus.publisher(FORCE)
 
     def send(self, behavior: str = "move", fx: float = 20.0) -> None:
+        b = Behavior(behavior)
         self.est.put(
-            IntentionEstimate(
-                header=self.est.header(),
-                movement=0.5,
-                arm=-0.5,
-                risk=-0.5,
-                movement_corrected=0.5,
-                arm_corrected=-0.5,
-                risk_corrected=-0.5,
-                behavior=Behavior(behavior),
-                raw_behavior=Behavior(behavior),
-                stale=False,
-                force_stamp_ns=None,
-                step_length_stamp_ns=None,
-                obstacle_stamp_ns=None,
-                oldest_input_age_s=0.0,
+            intention_estimate(
+                self.est.header(), risk=-0.5, risk_corrected=-0.5, behavior=b, raw_behavior=b
             )
         )
-        self.force.put(
-            ForceSample(
-                header=self.force.header(),
-                fx_n=fx,
-                fy_n=0.0,
-                fz_n=0.0,
-                mx_nm=0.0,
-                my_nm=0.0,
-                mz_nm=0.0,
-                valid=True,
-            )
-        )
+        self.force.put(force_sample(self.force.header(), fx_n=fx))
 
 
 def collect(inbox, seconds: float, op: Operator | None = None) -> list[Any]:

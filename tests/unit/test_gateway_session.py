@@ -2,27 +2,13 @@
 
 from __future__ import annotations
 
-from schemas.messages import Behavior, Header, MotionCommand
 from services import supervisor as sv
 from services.gateway import protocol as pr
 from services.gateway.session import GatewaySession
+from tests.messages import header, motion_command
 
 MS = 1_000_000
 T0 = 10**12  # an arbitrary epoch, as the gateway's clock would be
-
-
-def command(now: int, left: float = 0.2) -> MotionCommand:
-    return MotionCommand(
-        header=Header(stamp_ns=now, seq=0, source="motion"),
-        left_wheel_mps=left,
-        right_wheel_mps=0.0,
-        lift_mps=0.0,
-        arm_mps=0.0,
-        outrigger="hold",
-        behavior=Behavior.MOVE,
-        deadline_ns=now + 100 * MS,
-        estimate_seq=None,
-    )
 
 
 def telemetry() -> pr.TelemetryFrame:
@@ -51,14 +37,14 @@ def running(now: int = T0) -> GatewaySession:
 def test_nothing_is_forwarded_before_ready() -> None:
     s = GatewaySession()
     s.opened(T0)
-    assert s.state == "starting" and s.command(command(T0), T0) is None
+    assert s.state == "starting" and s.command(motion_command(header(T0)), T0) is None
     assert s.wire(pr.StopFrame(pr.StopReason.STREAM_STALE)) is None
     assert s.counters()["dropped_link_down"] == 1 and s.counters()["forwarded"] == 0
 
 
 def test_a_fresh_command_is_forwarded_in_mm_per_s_and_seq_spent_once_written() -> None:
     s = running()
-    frame = s.command(command(T0), T0)
+    frame = s.command(motion_command(header(T0), left_wheel_mps=0.2), T0)
     assert isinstance(frame, pr.MotionFrame) and frame.left_wheel_mm_s == 200.0
     first = s.wire(frame)
     assert first is not None and s.wire(frame) == first  # not written yet: same seq
@@ -68,7 +54,7 @@ def test_a_fresh_command_is_forwarded_in_mm_per_s_and_seq_spent_once_written() -
 
 def test_stop_after_60_ms_without_a_command_repeated_every_100_ms() -> None:
     s = running()
-    s.command(command(T0), T0)
+    s.command(motion_command(header(T0)), T0)
     assert s.stale_stop(T0 + 60 * MS) is None  # three 50 Hz periods: not yet stale
     stop = s.stale_stop(T0 + 60 * MS + 1)
     assert stop == pr.StopFrame(pr.StopReason.STREAM_STALE)

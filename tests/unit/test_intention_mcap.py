@@ -17,19 +17,22 @@ from mcapkit.reader import NotIndexedError
 from mcapkit.sink import McapSink, SchemaSpec, SinkParams
 from schemas.messages import (
     Behavior,
-    ForceSample,
-    Header,
     IntentionEstimate,
     Message,
     MisoperationEpisode,
-    ObstacleReading,
-    ObstacleState,
-    StepLength,
 )
 from schemas.topics import ESTIMATE, FORCE, MISOPERATION, OBSTACLE, STEP_LENGTH
 from services.intention.estimator import LiveEstimator
 from services.intention.inputs import Gathered, gather
 from services.intention.params import EstimatorParams
+from tests.messages import (
+    force_sample,
+    header,
+    intention_estimate,
+    obstacle_reading,
+    obstacle_state,
+    step_length,
+)
 from tools.estimate.cli import main
 from tools.estimate.csv_io import OUTPUT_HEADER
 from tools.estimate.sampling import (
@@ -56,40 +59,12 @@ class Event:
     stamp_ns: int
 
 
-def force(stamp_ns: int, seq: int, fx: float, fz: float = 0.0, valid: bool = True) -> ForceSample:
-    return ForceSample(
-        header=Header(stamp_ns=stamp_ns, seq=seq, source="leader_sensor"),
-        fx_n=fx,
-        fy_n=0.5,
-        fz_n=fz,
-        mx_nm=0,
-        my_nm=0,
-        mz_nm=0,
-        valid=valid,
-    )
-
-
-def step(stamp_ns: int, seq: int, mm: float | None) -> StepLength:
-    return StepLength(
-        header=Header(stamp_ns=stamp_ns, seq=seq, source="vision"),
-        step_length_mm=mm,
-        markers_found=2 if mm is not None else 1,
-        valid=mm is not None,
-    )
-
-
-def obstacle(stamp_ns: int, seq: int, distance_m: float | None) -> ObstacleState:
-    reading = ObstacleReading(position="front", distance_m=distance_m, approach_velocity_mps=0.1)
-    return ObstacleState(
-        header=Header(stamp_ns=stamp_ns, seq=seq, source="gateway"), sensors=(reading,)
-    )
-
-
 def estimate(
     stamp_ns: int, seq: int, stamps: tuple[int | None, int | None, int | None]
 ) -> IntentionEstimate:
-    return IntentionEstimate(
-        header=Header(stamp_ns=stamp_ns, seq=seq, source="intention"),
+    """A stale stop estimate naming the force, step length and obstacle stamps it used."""
+    return intention_estimate(
+        header(stamp_ns, seq=seq),
         movement=None,
         arm=None,
         risk=None,
@@ -181,18 +156,23 @@ def random_session(seed: int, robot: str = "r1", seconds: float = 6.0) -> Sessio
             log = t + int(rng.uniform(0.05, 3.0) * MS)
             msg: Message
             if name == "force":
-                msg = force(
-                    t,
-                    seq,
-                    (9.0, 5.0, -2.0)[phase] + rng.normal(0, 1),
-                    (0.0, 8.0, 1.0)[phase],
+                msg = force_sample(
+                    header(t, seq=seq),
+                    fx_n=(9.0, 5.0, -2.0)[phase] + rng.normal(0, 1),
+                    fy_n=0.5,
+                    fz_n=(0.0, 8.0, 1.0)[phase],
                     valid=rng.random() > 0.01,
                 )
             elif name == "step_length":
                 mm = None if rng.random() < 0.03 else (420.0, 90.0, 250.0)[phase]
-                msg = step(t, seq, mm)
+                found = 2 if mm is not None else 1
+                msg = step_length(
+                    header(t, seq=seq), step_length_mm=mm, markers_found=found, valid=found == 2
+                )
             else:
-                msg = obstacle(t, seq, None if rng.random() < 0.3 else rng.uniform(0.1, 1.5))
+                d = None if rng.random() < 0.3 else rng.uniform(0.1, 1.5)
+                front = obstacle_reading("front", d, approach_velocity_mps=0.1)
+                msg = obstacle_state(header(t, seq=seq), sensors=(front,))
             seq += 1
             if rng.random() < 0.02:  # garbage on the wire
                 events.append(Event(log, keys[name], GARBAGE, log))
@@ -316,11 +296,11 @@ def test_grid_samples_match_the_reference_at_the_rate_from_the_first_input(
 def test_invalid_payloads_are_skipped_and_counted(tmp_path: Path) -> None:
     f = FORCE.key("r1")
     events = [
-        event(T0 + 1 * MS, force(T0, 0, 9.0), f),
+        event(T0 + 1 * MS, force_sample(header(T0), fx_n=9.0), f),
         Event(T0 + 2 * MS, f, GARBAGE, T0 + 2 * MS),
         Event(T0 + 3 * MS, f, b"{", T0 + 3 * MS),
-        event(T0 + 4 * MS, step(T0, 0, 400.0), STEP_LENGTH.key("r1")),
-        event(T0 + 5 * MS, obstacle(T0, 0, None), OBSTACLE.key("r1")),
+        event(T0 + 4 * MS, step_length(header(T0), step_length_mm=400.0), STEP_LENGTH.key("r1")),
+        event(T0 + 5 * MS, obstacle_state(header(T0)), OBSTACLE.key("r1")),
     ]
     path = write(tmp_path / "rec.mcap", events)
     got, sampler = samples_of(path, Sampling(sample_at="grid", rate_hz=250.0))
@@ -350,8 +330,8 @@ def test_reestimate_is_the_live_estimator_stale_stop_resets_history(tmp_path: Pa
 
 def test_robot_choice_metadata_defaults_and_bad_files(tmp_path: Path) -> None:
     events = [
-        event(T0 + MS, force(T0, 0, 1.0), FORCE.key("r1")),
-        event(T0 + MS, force(T0, 0, 1.0), FORCE.key("r2")),
+        event(T0 + MS, force_sample(header(T0), fx_n=1.0), FORCE.key("r1")),
+        event(T0 + MS, force_sample(header(T0), fx_n=1.0), FORCE.key("r2")),
     ]
     meta = {"config/intention": {"rate_hz": "2.5", "max_input_age_s": "0.25"}}
     path = write(tmp_path / "two.mcap", events, metadata=meta)
@@ -498,11 +478,12 @@ def test_cli_plot_from_a_recording(tmp_path: Path) -> None:
 
 def test_alignment_finds_an_input_the_recorder_heard_after_the_estimate(tmp_path: Path) -> None:
     r = "r1"
-    late = force(T0 + 99 * MS, 1, 9.0)  # live used it at 100 ms; the recorder got it at 160 ms
+    # live used it at 100 ms; the recorder got it at 160 ms
+    late = force_sample(header(T0 + 99 * MS, seq=1), fx_n=9.0)
     events = [
-        event(T0 + 1 * MS, force(T0, 0, -9.0), FORCE.key(r)),
-        event(T0 + 2 * MS, step(T0, 0, 400.0), STEP_LENGTH.key(r)),
-        event(T0 + 3 * MS, obstacle(T0, 0, None), OBSTACLE.key(r)),
+        event(T0 + 1 * MS, force_sample(header(T0), fx_n=-9.0), FORCE.key(r)),
+        event(T0 + 2 * MS, step_length(header(T0), step_length_mm=400.0), STEP_LENGTH.key(r)),
+        event(T0 + 3 * MS, obstacle_state(header(T0)), OBSTACLE.key(r)),
         event(
             T0 + 101 * MS,
             estimate(T0 + 100 * MS, 0, (late.header.stamp_ns, T0, T0)),

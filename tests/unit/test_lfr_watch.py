@@ -8,40 +8,24 @@ import threading
 
 import pytest
 
-from schemas.messages import Behavior, Header, IntentionEstimate
 from services.common.bus import Bus
 from services.common.settings import ZenohSettings
 from tests.helpers import free_tcp_port
+from tests.messages import header, intention_estimate
 from tools import watch
 
 S = 1_000_000_000
 
 
-def _estimate(age_s: float | None) -> IntentionEstimate:
-    return IntentionEstimate(
-        header=Header(stamp_ns=1_700_000_000 * S, seq=42, source="test"),
-        movement=0.62,
-        arm=-1.0,
-        risk=-0.5,
-        movement_corrected=0.4,
-        arm_corrected=-1.0,
-        risk_corrected=-0.55,
-        behavior=Behavior.MOVE,
-        raw_behavior=Behavior.MOVE,
-        stale=False,
-        force_stamp_ns=None,
-        step_length_stamp_ns=None,
-        obstacle_stamp_ns=None,
-        oldest_input_age_s=age_s,
-    )
-
-
 def test_the_table_labels_the_input_age_and_the_lag_under_their_headers() -> None:
     assert watch.HEADER.endswith("| input age | lag")
-    line = watch.format_estimate(_estimate(0.07), 1_700_000_000 * S + 60_000_000)
+    stamp = 1_700_000_000 * S
+    aged = intention_estimate(header(stamp), oldest_input_age_s=0.07)
+    line = watch.format_estimate(aged, stamp + 60_000_000)
     assert line.endswith("|    0.07 s | +60 ms")
     # Each value starts under its own heading, with or without an age.
-    for row in (line, watch.format_estimate(_estimate(None), 1_700_000_000 * S)):
+    no_age = intention_estimate(header(stamp), oldest_input_age_s=None)
+    for row in (line, watch.format_estimate(no_age, stamp)):
         assert row.rindex("|") == watch.HEADER.rindex("|")
         assert row.index("|", row.rindex("|") - 12) == watch.HEADER.index("| input age")
 
