@@ -7,7 +7,10 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
+
+import yaml
 
 from services.common.bus import Bus
 from services.common.settings import ZenohSettings
@@ -59,3 +62,23 @@ def running(serve: Callable[..., None], settings: Any, bus: Bus) -> Iterator[thr
     assert not thread.is_alive(), "service did not stop within 10 s of its stop event"
     if errors:
         raise errors[0]
+
+
+def write_open_world(directory: Path) -> Path:
+    """A scenario with the operator standing and one wall 50 m away: nothing in ToF range."""
+    scenario = {
+        "name": "open",
+        "segments": [
+            {
+                "label": "stop",
+                "duration_s": 60.0,
+                "intention": "stop",
+                "force_n": [0, 0, 0],
+                "step_length_mm": 100.0,
+            }
+        ],
+        "world": {"walls": [{"x0_m": 50, "y0_m": -50, "x1_m": 50, "y1_m": 50}]},
+    }
+    path = directory / "open.yaml"
+    path.write_text(yaml.safe_dump(scenario))
+    return path

@@ -9,7 +9,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-import yaml
 
 from services.sim_follower import simavr_link as link
 from services.sim_follower.simavr_process import Harness
@@ -19,26 +18,6 @@ HARNESS = REPO / "firmware/sim/build/lfr-simavr"
 PROBE = REPO / "firmware/sim/build/probe.elf"
 ELF = REPO / "firmware/build/lfr-follower.elf"
 FREQ = 16_000_000
-
-
-def write_open_world(directory: Path) -> Path:
-    """A scenario with the operator standing and one wall 50 m away: nothing in ToF range."""
-    scenario = {
-        "name": "open",
-        "segments": [
-            {
-                "label": "stop",
-                "duration_s": 60.0,
-                "intention": "stop",
-                "force_n": [0, 0, 0],
-                "step_length_mm": 100.0,
-            }
-        ],
-        "world": {"walls": [{"x0_m": 50, "y0_m": -50, "x1_m": 50, "y1_m": 50}]},
-    }
-    path = directory / "open.yaml"
-    path.write_text(yaml.safe_dump(scenario))
-    return path
 
 
 def _make(target: str) -> subprocess.CompletedProcess[str]:

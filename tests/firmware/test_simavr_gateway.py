@@ -38,9 +38,8 @@ from tests.firmware.simavr_helpers import (
     REPO,
     build_firmware,
     build_harness,
-    write_open_world,
 )
-from tests.helpers import free_tcp_port, peer_settings, running, wait_for
+from tests.helpers import free_tcp_port, peer_settings, running, wait_for, write_open_world
 
 WATCHDOG_S = 0.25
 SLACK_S = 0.02  # sim/truth at 100 Hz and the 10 ms bridge step

@@ -16,8 +16,8 @@ from services.common.bus import Bus
 from services.common.settings import ZenohSettings
 from services.gateway import protocol as pr
 from services.sim_follower.service import SimFollowerSettings, serve
-from tests.firmware.simavr_helpers import HARNESS, build_firmware, build_harness, write_open_world
-from tests.helpers import free_tcp_port, peer_settings, running, wait_for
+from tests.firmware.simavr_helpers import HARNESS, build_firmware, build_harness
+from tests.helpers import free_tcp_port, peer_settings, running, wait_for, write_open_world
 
 
 @pytest.fixture(scope="module")

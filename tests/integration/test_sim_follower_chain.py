@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import yaml
 
 from schemas.messages import Behavior
 from schemas.topics import ESTIMATE, FORCE, SIM_TRUTH
@@ -25,7 +24,7 @@ from services.motion.service import MotionSettings
 from services.motion.service import serve as motion_serve
 from services.sim_follower.service import SimFollowerSettings
 from services.sim_follower.service import serve as sim_serve
-from tests.helpers import free_tcp_port, running, wait_for
+from tests.helpers import free_tcp_port, running, wait_for, write_open_world
 from tests.messages import force_sample, intention_estimate
 
 WATCHDOG_S = 0.25
@@ -34,22 +33,7 @@ STEP_S = 0.01
 
 @pytest.fixture
 def open_world(tmp_path: Path) -> Path:
-    scenario = {
-        "name": "open",
-        "segments": [
-            {
-                "label": "stop",
-                "duration_s": 60.0,
-                "intention": "stop",
-                "force_n": [0, 0, 0],
-                "step_length_mm": 100.0,
-            }
-        ],
-        "world": {"walls": [{"x0_m": 50, "y0_m": -50, "x1_m": 50, "y1_m": 50}]},
-    }
-    path = tmp_path / "open.yaml"
-    path.write_text(yaml.safe_dump(scenario))
-    return path
+    return write_open_world(tmp_path)
 
 
 class Operator:

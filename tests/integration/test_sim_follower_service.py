@@ -22,7 +22,7 @@ from services.gateway.protocol import (
     encode,
 )
 from services.sim_follower.service import NAME, SimFollowerSettings, serve
-from tests.helpers import free_tcp_port, running, wait_for
+from tests.helpers import free_tcp_port, running, wait_for, write_open_world
 
 WATCHDOG_S = 0.25
 STEP_S = 0.01  # 100 Hz world step: the watchdog is checked once per step
@@ -30,23 +30,7 @@ STEP_S = 0.01  # 100 Hz world step: the watchdog is checked once per step
 
 @pytest.fixture
 def open_world(tmp_path: Path) -> Path:
-    """A scenario whose world is empty apart from far walls (nothing in sensor range)."""
-    scenario = {
-        "name": "open",
-        "segments": [
-            {
-                "label": "stop",
-                "duration_s": 60.0,
-                "intention": "stop",
-                "force_n": [0, 0, 0],
-                "step_length_mm": 100.0,
-            }
-        ],
-        "world": {"walls": [{"x0_m": 50, "y0_m": -50, "x1_m": 50, "y1_m": 50}]},
-    }
-    path = tmp_path / "open.yaml"
-    path.write_text(yaml.safe_dump(scenario))
-    return path
+    return write_open_world(tmp_path)
 
 
 def settings(robot_id, zenoh_settings, scenario: Path) -> SimFollowerSettings:
