@@ -53,6 +53,7 @@ import zenoh
 
 from schemas.topics import FORCE, MOTION_COMMAND
 from services.common.bus import Bus, RawSample, zenoh_config
+from services.common.runner import apply_sched_fifo
 from services.common.settings import ZenohSettings
 from services.gateway import protocol as pr
 from services.registry import SERVICES, SimSetting
@@ -155,7 +156,8 @@ def pipeline_env(
 def spawn(args: list[str], env: dict[str, str], normal: bool = False) -> subprocess.Popen[bytes]:
     """``python args``, in this process's scheduling class or, if ``normal``, the normal one
     (a child inherits SCHED_FIFO)."""
-    chrt = ["chrt", "--other", "0"] if normal else []
+    raised = os.sched_getscheduler(0) != os.SCHED_OTHER
+    chrt = ["chrt", "--other", "0"] if normal and raised else []
     proc = subprocess.Popen([*chrt, sys.executable, *args], env=env, cwd=REPO)
     time.sleep(0.3)
     return proc
@@ -388,8 +390,7 @@ def main(argv: list[str] | None = None) -> int:
         " vision and intention stay normal",
     )
     args = parser.parse_args(argv)
-    if args.sched_fifo > 0:  # before any thread starts: every later one inherits it
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.sched_fifo))
+    apply_sched_fifo(args.sched_fifo)  # before any thread starts: every later one inherits it
     bare = run_bare(args.seconds, 2.0)
     ours = run_pipeline(
         args.seconds, args.warmup, tuple(args.omit), args.sensor_batch_ms / 1e3, args.sched_fifo

@@ -32,7 +32,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from schemas.messages import ForceSample  # noqa: E402
 from schemas.topics import FORCE  # noqa: E402
 from services.common.bus import Bus  # noqa: E402
 from services.common.settings import ZenohSettings  # noqa: E402
@@ -40,6 +39,7 @@ from services.leader_sensor import leptrino as lp  # noqa: E402
 from services.leader_sensor.service import LeaderSensorSettings, serve  # noqa: E402
 from services.sim_leptrino.control import control_command  # noqa: E402
 from tests.helpers import free_tcp_port  # noqa: E402
+from tests.messages import force_sample  # noqa: E402
 
 RATED = lp.RatedValues((500.0,) * 3, (4.0,) * 3)
 
@@ -168,18 +168,7 @@ def bench_publish_baseline(seconds: float) -> float:
         # Publish in 6-frame batches like the driver's 5 ms reads.
         target = int((time.monotonic() - w0) / period)
         while k < target:
-            pub.put(
-                ForceSample(
-                    header=pub.header(),
-                    fx_n=1.0,
-                    fy_n=0.0,
-                    fz_n=0.0,
-                    mx_nm=0.0,
-                    my_nm=0.0,
-                    mz_nm=0.0,
-                    valid=True,
-                )
-            )
+            pub.put(force_sample(pub.header(), fx_n=1.0))
             k += 1
         time.sleep(0.005)
     cpu = (time.process_time() - c0) / (time.monotonic() - w0) * 100

@@ -69,8 +69,9 @@ class ServiceSettings(BaseSettings):
         default=0,
         ge=0,
         le=99,
-        description="Run every thread under SCHED_FIFO at this priority (needs CAP_SYS_NICE"
-        " or an RLIMIT_RTPRIO at least this high); 0: the normal scheduler",
+        description="Run the main thread and every thread started after start-up (zenoh's)"
+        " under SCHED_FIFO at this priority (needs CAP_SYS_NICE or an RLIMIT_RTPRIO at least"
+        " this high); 0: the normal scheduler",
     )
 
     @classmethod
