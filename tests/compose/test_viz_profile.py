@@ -49,13 +49,20 @@ def test_foxglove_sees_the_sim_run(viz_port: int) -> None:
         client.wait_for(lambda: wanted <= {r.topic for r in client.received}, timeout_s=60)
         # Every key is advertised, subscribed or not.
         client.wait_for(lambda: FORCE.key(ROBOT) in client.topics())
+        # The scene comes in parts (ranges with each reading, the follower and the obstacles
+        # with the truth): the first scene message may carry only one of them.
+        client.wait_for(lambda: {"obstacles", "follower"} <= _scene_entities(client))
     topics = client.topics()
     assert topics[SIM_TRUTH.key(ROBOT)]["schemaName"] == "SimTruth"
     assert topics[SCENE_TOPIC]["schemaName"] == "foxglove.SceneUpdate"
     truth = client.on(SIM_TRUTH.key(ROBOT))[-1]
     stamp = truth.payload["header"]["stamp"]
     assert stamp["sec"] * 1_000_000_000 + stamp["nsec"] == truth.timestamp_ns
-    entities = {e["id"] for r in client.on(SCENE_TOPIC) for e in r.payload["entities"]}
-    assert {"obstacles", "follower"} <= entities
+    assert {"obstacles", "follower"} <= _scene_entities(client)
     behaviors = {r.payload["behavior"] for r in client.on(BEHAVIOR_MAP_TOPIC)}
     assert behaviors  # the sim's estimates arrive as behavior-map points
+
+
+def _scene_entities(client: FoxgloveClient) -> set[str]:
+    """The ids of every entity the scene messages received so far carried."""
+    return {e["id"] for r in client.on(SCENE_TOPIC) for e in r.payload["entities"]}
